@@ -1,0 +1,175 @@
+"""Numba kernels for the static map: ray casts, distances and point-in-polygon tests.
+
+The map is static, so sensing works on the map's own segment array (shape (M, 4):
+x0, y0, x1, y1 in metres) instead of going through pymunk queries. Each kernel has a
+plain description of what it computes; the tests check them against hand-computed values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_EPS = 1e-12
+
+
+@njit(cache=True, fastmath=False)
+def ray_segments_hit(ox: float, oy: float, dx: float, dy: float, segs: np.ndarray) -> float:
+    """Distance (m) along the unit ray (ox, oy) + t (dx, dy) to the first segment, or inf."""
+    best = np.inf
+    for k in range(segs.shape[0]):
+        ax = segs[k, 0]
+        ay = segs[k, 1]
+        ex = segs[k, 2] - ax
+        ey = segs[k, 3] - ay
+        denom = dx * ey - dy * ex
+        if abs(denom) < _EPS:
+            continue
+        wx = ax - ox
+        wy = ay - oy
+        t = (wx * ey - wy * ex) / denom
+        u = (wx * dy - wy * dx) / denom
+        if t >= 0.0 and 0.0 <= u <= 1.0 and t < best:
+            best = t
+    return best
+
+
+@njit(cache=True)
+def sonar_ranges(
+    x: float,
+    y: float,
+    theta: float,
+    mounts: np.ndarray,
+    ray_offsets: np.ndarray,
+    segs: np.ndarray,
+    min_range: float,
+    max_range: float,
+) -> np.ndarray:
+    """Range (m) of each sonar: the minimum over the rays of its beam, clamped.
+
+    ``mounts`` is (S, 3): x, y (m) and heading (rad) in the robot frame; ``ray_offsets``
+    (rad) are the ray directions across the beam relative to the mount heading.
+    A ray with no echo within ``max_range`` reads ``max_range``.
+    """
+    c = np.cos(theta)
+    s = np.sin(theta)
+    out = np.empty(mounts.shape[0])
+    for i in range(mounts.shape[0]):
+        ox = x + c * mounts[i, 0] - s * mounts[i, 1]
+        oy = y + s * mounts[i, 0] + c * mounts[i, 1]
+        best = max_range
+        for j in range(ray_offsets.shape[0]):
+            a = theta + mounts[i, 2] + ray_offsets[j]
+            d = ray_segments_hit(ox, oy, np.cos(a), np.sin(a), segs)
+            if d < best:
+                best = d
+        if best < min_range:
+            best = min_range
+        out[i] = best
+    return out
+
+
+@njit(cache=True)
+def point_segments_distance(px: float, py: float, segs: np.ndarray) -> float:
+    """Smallest Euclidean distance (m) from the point to any segment (inf if none)."""
+    best = np.inf
+    for k in range(segs.shape[0]):
+        ax = segs[k, 0]
+        ay = segs[k, 1]
+        ex = segs[k, 2] - ax
+        ey = segs[k, 3] - ay
+        ll = ex * ex + ey * ey
+        t = 0.0
+        if ll > _EPS:
+            t = ((px - ax) * ex + (py - ay) * ey) / ll
+            t = min(1.0, max(0.0, t))
+        qx = ax + t * ex - px
+        qy = ay + t * ey - py
+        d = np.sqrt(qx * qx + qy * qy)
+        if d < best:
+            best = d
+    return best
+
+
+@njit(cache=True)
+def point_in_polygon(px: float, py: float, poly: np.ndarray) -> bool:
+    """Even-odd test: is the point strictly inside the (possibly concave) polygon (N, 2)?"""
+    inside = False
+    n = poly.shape[0]
+    j = n - 1
+    for i in range(n):
+        xi = poly[i, 0]
+        yi = poly[i, 1]
+        xj = poly[j, 0]
+        yj = poly[j, 1]
+        if (yi > py) != (yj > py):
+            xc = xi + (py - yi) * (xj - xi) / (yj - yi)
+            if px < xc:
+                inside = not inside
+        j = i
+    return inside
+
+
+@njit(cache=True)
+def free_grid(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    segs: np.ndarray,
+    poly_points: np.ndarray,
+    poly_starts: np.ndarray,
+    clearance: float,
+) -> np.ndarray:
+    """Boolean grid (len(ys), len(xs)): cell centre outside every polygon and farther
+    than ``clearance`` (m) from every segment. Polygons are packed: polygon k is
+    ``poly_points[poly_starts[k]:poly_starts[k + 1]]``."""
+    out = np.zeros((ys.shape[0], xs.shape[0]), dtype=np.bool_)
+    npoly = poly_starts.shape[0] - 1
+    for r in range(ys.shape[0]):
+        for c in range(xs.shape[0]):
+            px = xs[c]
+            py = ys[r]
+            if point_segments_distance(px, py, segs) <= clearance:
+                continue
+            free = True
+            for k in range(npoly):
+                if point_in_polygon(px, py, poly_points[poly_starts[k] : poly_starts[k + 1]]):
+                    free = False
+                    break
+            out[r, c] = free
+    return out
+
+
+@njit(cache=True)
+def segments_intersect(
+    ax: float, ay: float, bx: float, by: float, cx: float, cy: float, dx: float, dy: float
+) -> bool:
+    """Do the closed segments AB and CD cross or touch?"""
+
+    def orient(px, py, qx, qy, rx, ry):
+        v = (qx - px) * (ry - py) - (qy - py) * (rx - px)
+        if v > 1e-12:
+            return 1
+        if v < -1e-12:
+            return -1
+        return 0
+
+    def on_seg(px, py, qx, qy, rx, ry):
+        return min(px, qx) - 1e-12 <= rx <= max(px, qx) + 1e-12 and (
+            min(py, qy) - 1e-12 <= ry <= max(py, qy) + 1e-12
+        )
+
+    o1 = orient(ax, ay, bx, by, cx, cy)
+    o2 = orient(ax, ay, bx, by, dx, dy)
+    o3 = orient(cx, cy, dx, dy, ax, ay)
+    o4 = orient(cx, cy, dx, dy, bx, by)
+    if o1 != o2 and o3 != o4:
+        return True
+    if o1 == 0 and on_seg(ax, ay, bx, by, cx, cy):
+        return True
+    if o2 == 0 and on_seg(ax, ay, bx, by, dx, dy):
+        return True
+    if o3 == 0 and on_seg(cx, cy, dx, dy, ax, ay):
+        return True
+    if o4 == 0 and on_seg(cx, cy, dx, dy, bx, by):
+        return True
+    return False

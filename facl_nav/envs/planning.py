@@ -1,0 +1,127 @@
+"""Path search on the map inflated by the robot radius.
+
+Used to prove that a generated goal is reachable and to compute the shortest path
+length for SPL. The map is rasterised on a grid (``resolution`` metres a cell); a cell
+is free when its centre is outside every obstacle and farther than the robot radius
+from every wall and obstacle edge. Paths move between 8-connected free cells.
+"""
+
+from __future__ import annotations
+
+import heapq
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy import ndimage
+
+from facl_nav.envs import geometry
+from facl_nav.envs.pioneer import RADIUS
+
+if TYPE_CHECKING:
+    from facl_nav.envs.scenarios import Scenario
+
+#: Default grid cell size (m).
+GRID_RESOLUTION = 0.1
+
+
+class OccupancyGrid:
+    """Free-space grid of a scenario inflated by ``clearance`` metres."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        resolution: float = GRID_RESOLUTION,
+        clearance: float = RADIUS,
+    ) -> None:
+        xmin, ymin, xmax, ymax = scenario.bounds
+        self.resolution = float(resolution)
+        self.origin = (xmin, ymin)
+        self.xs = xmin + (np.arange(int(np.floor((xmax - xmin) / resolution))) + 0.5) * resolution
+        self.ys = ymin + (np.arange(int(np.floor((ymax - ymin) / resolution))) + 0.5) * resolution
+        points, starts = scenario.packed_polygons()
+        self.free = geometry.free_grid(
+            self.xs, self.ys, scenario.segments, points, starts, float(clearance)
+        )
+        self._labels: np.ndarray | None = None
+
+    def cell(self, xy: tuple[float, float] | np.ndarray) -> tuple[int, int]:
+        """(row, col) of the cell holding the point (clipped into the grid)."""
+        c = int((xy[0] - self.origin[0]) / self.resolution)
+        r = int((xy[1] - self.origin[1]) / self.resolution)
+        return (min(max(r, 0), len(self.ys) - 1), min(max(c, 0), len(self.xs) - 1))
+
+    def nearest_free(self, xy: tuple[float, float] | np.ndarray) -> tuple[int, int] | None:
+        """The free cell nearest the point within one robot radius, or None."""
+        r0, c0 = self.cell(xy)
+        if self.free[r0, c0]:
+            return r0, c0
+        reach = int(np.ceil(RADIUS / self.resolution))
+        best, best_d = None, np.inf
+        for r in range(max(r0 - reach, 0), min(r0 + reach + 1, len(self.ys))):
+            for c in range(max(c0 - reach, 0), min(c0 + reach + 1, len(self.xs))):
+                if self.free[r, c]:
+                    d = (r - r0) ** 2 + (c - c0) ** 2
+                    if d < best_d:
+                        best, best_d = (r, c), d
+        return best
+
+    def connected(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
+        """Is there an 8-connected free path between the cells of points a and b?"""
+        ca, cb = self.nearest_free(a), self.nearest_free(b)
+        if ca is None or cb is None:
+            return False
+        if self._labels is None:
+            self._labels, _ = ndimage.label(self.free, structure=np.ones((3, 3)))
+        return bool(self._labels[ca] == self._labels[cb] and self._labels[ca] != 0)
+
+    def shortest_path_length(self, a: tuple[float, float], b: tuple[float, float]) -> float:
+        """Length (m) of the shortest 8-connected free path from a to b (inf if none).
+
+        The straight pieces from a and b to their cells' centres are included.
+        """
+        ca, cb = self.nearest_free(a), self.nearest_free(b)
+        if ca is None or cb is None:
+            return float("inf")
+        if np.hypot(a[0] - b[0], a[1] - b[1]) < self.resolution:
+            return float(np.hypot(a[0] - b[0], a[1] - b[1]))
+        # A* over the grid; octile heuristic.
+        rows, cols = self.free.shape
+        diag = np.sqrt(2.0)
+        dist = np.full(self.free.shape, np.inf)
+        dist[ca] = 0.0
+
+        def h(rc: tuple[int, int]) -> float:
+            dr, dc = abs(rc[0] - cb[0]), abs(rc[1] - cb[1])
+            return (max(dr, dc) - min(dr, dc)) + diag * min(dr, dc)
+
+        heap = [(h(ca), 0.0, ca)]
+        steps = [(dr, dc, diag if dr and dc else 1.0) for dr in (-1, 0, 1) for dc in (-1, 0, 1)]
+        steps.remove((0, 0, 1.0))
+        while heap:
+            _, g, rc = heapq.heappop(heap)
+            if rc == cb:
+                break
+            if g > dist[rc]:
+                continue
+            r, c = rc
+            for dr, dc, w in steps:
+                nr, nc = r + dr, c + dc
+                if 0 <= nr < rows and 0 <= nc < cols and self.free[nr, nc]:
+                    if dr and dc and not (self.free[r, nc] and self.free[nr, c]):
+                        continue  # no corner cutting
+                    ng = g + w
+                    if ng < dist[nr, nc]:
+                        dist[nr, nc] = ng
+                        heapq.heappush(heap, (ng + h((nr, nc)), ng, (nr, nc)))
+        if not np.isfinite(dist[cb]):
+            return float("inf")
+        centre = lambda rc: (self.xs[rc[1]], self.ys[rc[0]])  # noqa: E731
+        ends = np.hypot(*np.subtract(a, centre(ca))) + np.hypot(*np.subtract(b, centre(cb)))
+        return float(dist[cb] * self.resolution + ends)
+
+
+def shortest_path_length(
+    scenario: Scenario, start_xy: tuple[float, float], goal_xy: tuple[float, float]
+) -> float:
+    """Shortest path length (m) from start to goal on the map inflated by the robot radius."""
+    return OccupancyGrid(scenario).shortest_path_length(tuple(start_xy), tuple(goal_xy))

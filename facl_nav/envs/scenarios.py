@@ -1,0 +1,382 @@
+"""Named scenarios, the scenario format with its validation, and a seeded map generator.
+
+A scenario is plain data (metres, radians)::
+
+    {"bounds": [xmin, ymin, xmax, ymax],
+     "obstacles": [[[x, y], ...], ...],   # simple polygons, concave allowed
+     "start": [x, y, theta],              # or None: sampled at reset
+     "goal": [x, y]}                      # or None: sampled at reset
+
+The bounds are walls. :func:`get_scenario` accepts a name from :data:`SCENARIOS`, such a
+dict, or a :class:`Scenario`, and refuses a bad one with a :class:`ScenarioError` that says
+which part is wrong.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from facl_nav.envs import geometry
+from facl_nav.envs.pioneer import RADIUS
+
+#: Largest side of a map (m); keeps the goal distance inside its observation bound.
+MAX_MAP_SIDE = 20.0
+#: Smallest side of a map (m): the robot must fit with room to turn.
+MIN_MAP_SIDE = 4 * RADIUS
+#: Free space kept between a start pose and any wall or obstacle (m).
+START_CLEARANCE = RADIUS + 0.05
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; the message names the part that is wrong."""
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated map: bounds, obstacle polygons, and optional start pose and goal."""
+
+    bounds: tuple[float, float, float, float]
+    obstacles: tuple[np.ndarray, ...] = ()
+    start: tuple[float, float, float] | None = None
+    goal: tuple[float, float] | None = None
+    name: str = "custom"
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @cached_property
+    def segments(self) -> np.ndarray:
+        """Every wall and obstacle edge as an (M, 4) array of x0, y0, x1, y1 (m)."""
+        xmin, ymin, xmax, ymax = self.bounds
+        box = np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]])
+        segs = [_polygon_edges(box)] + [_polygon_edges(p) for p in self.obstacles]
+        return np.ascontiguousarray(np.vstack(segs), dtype=np.float64)
+
+    def packed_polygons(self) -> tuple[np.ndarray, np.ndarray]:
+        """All obstacle vertices stacked, and the start index of each polygon (+ the end)."""
+        if not self.obstacles:
+            return np.zeros((0, 2)), np.zeros(1, dtype=np.int64)
+        points = np.vstack(self.obstacles).astype(np.float64)
+        starts = np.cumsum([0] + [len(p) for p in self.obstacles]).astype(np.int64)
+        return points, starts
+
+    def inside_obstacle(self, x: float, y: float) -> int | None:
+        """Index of the obstacle that strictly contains the point, or None."""
+        for k, poly in enumerate(self.obstacles):
+            if geometry.point_in_polygon(x, y, poly):
+                return k
+        return None
+
+    def clearance(self, x: float, y: float) -> float:
+        """Distance (m) from the point to the nearest wall or obstacle edge."""
+        return float(geometry.point_segments_distance(x, y, self.segments))
+
+    def with_start_goal(
+        self, start: tuple[float, float, float] | None, goal: tuple[float, float] | None
+    ) -> Scenario:
+        """The same map with another start and goal (validated)."""
+        return from_dict({**self.to_dict(), "start": start, "goal": goal}, name=self.name)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plain-data form accepted by :func:`get_scenario`."""
+        return {
+            "bounds": list(self.bounds),
+            "obstacles": [p.tolist() for p in self.obstacles],
+            "start": None if self.start is None else list(self.start),
+            "goal": None if self.goal is None else list(self.goal),
+        }
+
+
+def _polygon_edges(poly: np.ndarray) -> np.ndarray:
+    return np.hstack([poly, np.roll(poly, -1, axis=0)])
+
+
+def _finite_vector(value: Any, length: int, what: str) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{what} must be {length} numbers, got {value!r}") from None
+    if arr.shape != (length,) or not np.all(np.isfinite(arr)):
+        raise ScenarioError(f"{what} must be {length} finite numbers, got {value!r}")
+    return tuple(float(v) for v in arr)
+
+
+def _validate_polygon(raw: Any, k: int, bounds: tuple[float, ...]) -> np.ndarray:
+    what = f"obstacles[{k}]"
+    try:
+        poly = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{what} must be a list of [x, y] points, got {raw!r}") from None
+    if poly.ndim != 2 or poly.shape[1] != 2:
+        raise ScenarioError(f"{what} must be a list of [x, y] points, got shape {poly.shape}")
+    if len(poly) < 3:
+        raise ScenarioError(f"{what} has {len(poly)} vertices; a polygon needs at least 3")
+    if not np.all(np.isfinite(poly)):
+        raise ScenarioError(f"{what} has a vertex that is not a finite number")
+    if np.any(np.all(np.isclose(poly, np.roll(poly, -1, axis=0), atol=1e-9), axis=1)):
+        raise ScenarioError(f"{what} repeats a vertex; consecutive vertices must differ")
+    x, y = poly[:, 0], poly[:, 1]
+    area = 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    if abs(area) < 1e-6:
+        raise ScenarioError(f"{what} is degenerate: its area is {abs(area):.3g} m^2")
+    n = len(poly)
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        for j in range(i + 1, n):
+            if j == i or (j + 1) % n == i or j == (i + 1) % n:
+                continue  # adjacent edges share a vertex
+            c, d = poly[j], poly[(j + 1) % n]
+            if geometry.segments_intersect(*a, *b, *c, *d):
+                raise ScenarioError(f"{what} is self-intersecting: edge {i} crosses edge {j}")
+    xmin, ymin, xmax, ymax = bounds
+    if np.any((x < xmin) | (x > xmax) | (y < ymin) | (y > ymax)):
+        raise ScenarioError(f"{what} has a vertex outside the bounds {list(bounds)}")
+    return poly
+
+
+def from_dict(data: Mapping[str, Any], name: str = "custom") -> Scenario:
+    """Validate plain scenario data and build a :class:`Scenario`."""
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"a scenario must be a dict or a name, got {type(data).__name__}")
+    unknown = set(data) - {"bounds", "obstacles", "start", "goal"}
+    if unknown:
+        raise ScenarioError(
+            f"unknown scenario keys {sorted(unknown)}; allowed: bounds, obstacles, start, goal"
+        )
+    if "bounds" not in data:
+        raise ScenarioError("a scenario needs 'bounds': [xmin, ymin, xmax, ymax]")
+    bounds = _finite_vector(data["bounds"], 4, "bounds")
+    xmin, ymin, xmax, ymax = bounds
+    for side, lo, hi in (("x", xmin, xmax), ("y", ymin, ymax)):
+        if not hi - lo >= MIN_MAP_SIDE:
+            raise ScenarioError(
+                f"bounds: the {side} extent {hi - lo:.3g} m is below {MIN_MAP_SIDE} m"
+                f" (need {side}max > {side}min)"
+            )
+        if hi - lo > MAX_MAP_SIDE:
+            raise ScenarioError(
+                f"bounds: the {side} extent {hi - lo:.3g} m exceeds {MAX_MAP_SIDE} m"
+            )
+    raw_obstacles = data.get("obstacles") or []
+    if not isinstance(raw_obstacles, (list, tuple)):
+        raise ScenarioError("obstacles must be a list of polygons")
+    obstacles = tuple(_validate_polygon(p, k, bounds) for k, p in enumerate(raw_obstacles))
+    scenario = Scenario(bounds=bounds, obstacles=obstacles, name=name)
+
+    start = data.get("start")
+    if start is not None:
+        start = _finite_vector(start, 3, "start")
+        _check_point(scenario, start[0], start[1], "start", START_CLEARANCE)
+    goal = data.get("goal")
+    if goal is not None:
+        goal = _finite_vector(goal, 2, "goal")
+        _check_point(scenario, goal[0], goal[1], "goal", 0.0)
+    return Scenario(bounds=bounds, obstacles=obstacles, start=start, goal=goal, name=name)
+
+
+def _check_point(scenario: Scenario, x: float, y: float, what: str, clearance: float) -> None:
+    xmin, ymin, xmax, ymax = scenario.bounds
+    if not (xmin < x < xmax and ymin < y < ymax):
+        raise ScenarioError(
+            f"{what} ({x:.3g}, {y:.3g}) is outside the bounds {list(scenario.bounds)}"
+        )
+    k = scenario.inside_obstacle(x, y)
+    if k is not None:
+        raise ScenarioError(f"{what} ({x:.3g}, {y:.3g}) is inside obstacles[{k}]")
+    gap = scenario.clearance(x, y)
+    if gap <= max(clearance, 1e-3):
+        where = "in a wall" if clearance == 0 else f"within {clearance:.2f} m of a wall or obstacle"
+        raise ScenarioError(f"{what} ({x:.3g}, {y:.3g}) is {where} (clearance {gap:.3f} m)")
+
+
+# --- the library -------------------------------------------------------------------------
+
+
+def _rect(x0: float, y0: float, x1: float, y1: float) -> list[list[float]]:
+    return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+
+def _u_shape(x0: float, y0: float, depth: float, width: float, t: float) -> list[list[float]]:
+    """A U opening towards -x: mouth at x0, inner width ``width``, wall thickness ``t``."""
+    x1, y1 = x0 + depth, y0 + width + 2 * t
+    return [
+        [x0, y0], [x1, y0], [x1, y1], [x0, y1],
+        [x0, y1 - t], [x1 - t, y1 - t], [x1 - t, y0 + t], [x0, y0 + t],
+    ]  # fmt: skip
+
+
+SCENARIO_DATA: dict[str, dict[str, Any]] = {
+    "open_field": {"bounds": [0, 0, 10, 10], "obstacles": [], "start": [2, 2, 0], "goal": [8, 8]},
+    "corridor": {
+        "bounds": [0, 0, 12, 6],
+        "obstacles": [_rect(0, 0, 12, 2.2), _rect(0, 3.8, 12, 6)],
+        "start": [1.0, 3.0, 0.0],
+        "goal": [11.0, 3.0],
+    },
+    "tight_corner": {
+        "bounds": [0, 0, 6, 6],
+        # A slanted bar meeting the bottom wall at an acute angle: a narrowing pocket.
+        "obstacles": [[[5.5, 0.0], [5.9, 0.0], [1.2, 1.95], [1.0, 1.6]]],
+        "start": [3.0, 0.45, 0.0],
+        "goal": [1.5, 4.5],
+    },
+    "u_dead_end": {
+        "bounds": [0, 0, 10, 10],
+        "obstacles": [_u_shape(4.0, 3.2, 2.8, 3.2, 0.3)],
+        "start": [1.5, 5.0, 0.0],
+        "goal": [8.8, 5.0],
+    },
+    "cluttered": {
+        "bounds": [0, 0, 10, 10],
+        "obstacles": [
+            _rect(2.0, 2.8, 3.2, 3.6),
+            [[6.0, 1.2], [7.5, 1.2], [6.8, 2.6]],
+            # An L (concave).
+            [[4.2, 4.6], [6.4, 4.6], [6.4, 5.2], [4.8, 5.2], [4.8, 6.8], [4.2, 6.8]],
+            _u_shape(6.6, 7.0, 1.8, 1.4, 0.25),
+            _rect(1.2, 6.4, 2.2, 8.6),
+        ],
+        "start": [1.0, 1.0, 0.785],
+        "goal": [9.0, 9.0],
+    },
+    "office": {
+        "bounds": [0, 0, 12, 8],
+        "obstacles": [
+            # Interior walls with 1.0 m doorways.
+            _rect(4.0, 0.0, 4.15, 3.2),
+            _rect(4.0, 4.2, 4.15, 8.0),
+            _rect(8.0, 0.0, 8.15, 5.0),
+            _rect(8.0, 6.0, 8.15, 8.0),
+            _rect(4.15, 3.9, 6.5, 4.05),
+            # Desks and a cabinet.
+            _rect(1.0, 5.5, 2.6, 6.3),
+            _rect(5.2, 1.0, 6.8, 1.8),
+            _rect(9.5, 2.0, 11.0, 2.6),
+        ],  # fmt: skip
+        "start": [1.5, 1.5, 0.0],
+        "goal": [10.5, 6.5],
+    },
+}
+
+SCENARIOS: tuple[str, ...] = (*SCENARIO_DATA, "random")
+
+
+def get_scenario(spec: str | Mapping[str, Any] | Scenario) -> Scenario:
+    """A validated scenario from a name in :data:`SCENARIO_DATA`, plain data, or a Scenario."""
+    if isinstance(spec, Scenario):
+        return spec
+    if isinstance(spec, str):
+        if spec not in SCENARIO_DATA:
+            raise ScenarioError(
+                f"unknown scenario {spec!r}; named scenarios: {', '.join(SCENARIOS)}"
+            )
+        return from_dict(SCENARIO_DATA[spec], name=spec)
+    return from_dict(spec)
+
+
+# --- the random generator ----------------------------------------------------------------
+
+
+def _random_shape(rng: np.random.Generator, concave: bool) -> np.ndarray:
+    """A random obstacle centred on the origin: a box or triangle, or an L or a U."""
+    if concave:
+        if rng.random() < 0.5:  # L
+            a, b, t = rng.uniform(1.0, 2.2), rng.uniform(1.0, 2.2), rng.uniform(0.2, 0.4)
+            pts = [[0, 0], [a, 0], [a, t], [t, t], [t, b], [0, b]]
+        else:  # U
+            depth, width, t = rng.uniform(1.0, 2.0), rng.uniform(0.9, 1.8), rng.uniform(0.2, 0.3)
+            pts = _u_shape(0.0, 0.0, depth, width, t)
+    elif rng.random() < 0.6:
+        w, h = rng.uniform(0.3, 1.4, size=2)
+        pts = _rect(0, 0, w, h)
+    else:
+        r = rng.uniform(0.4, 0.9)
+        angles = np.sort(rng.uniform(0, 2 * np.pi, size=3))
+        pts = np.c_[r * np.cos(angles), r * np.sin(angles)]
+    pts = np.asarray(pts, dtype=np.float64)
+    pts -= pts.mean(axis=0)
+    a = rng.uniform(0, 2 * np.pi)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    return pts @ rot.T
+
+
+def random_cluttered(
+    rng: np.random.Generator,
+    size: float = 10.0,
+    n_obstacles: int = 7,
+    concave_fraction: float = 0.5,
+    min_start_goal: float = 5.0,
+    max_tries: int = 50,
+) -> Scenario:
+    """A seeded random cluttered map with convex and concave obstacles.
+
+    Obstacles are placed without overlapping one another; start and goal are drawn in free
+    space at least ``min_start_goal`` metres apart, and the map is kept only if a path search
+    on the map inflated by the robot radius connects them, so the goal is provably reachable.
+    """
+    if not (MIN_MAP_SIDE <= size <= MAX_MAP_SIDE):
+        raise ValueError(f"size must be in [{MIN_MAP_SIDE}, {MAX_MAP_SIDE}] m, got {size}")
+    from facl_nav.envs.planning import OccupancyGrid
+
+    bounds = (0.0, 0.0, float(size), float(size))
+    for _ in range(max_tries):
+        polys: list[np.ndarray] = []
+        centres: list[tuple[float, float, float]] = []
+        for _k in range(n_obstacles * 4):
+            if len(polys) == n_obstacles:
+                break
+            shape = _random_shape(rng, rng.random() < concave_fraction)
+            reach = float(np.max(np.hypot(shape[:, 0], shape[:, 1])))
+            c = rng.uniform(reach + 0.1, size - reach - 0.1, size=2)
+            if any(np.hypot(c[0] - x, c[1] - y) < reach + r + 0.6 for x, y, r in centres):
+                continue
+            polys.append(shape + c)
+            centres.append((c[0], c[1], reach))
+        scenario = Scenario(bounds=bounds, obstacles=tuple(polys), name="random")
+        grid = OccupancyGrid(scenario)
+        start_goal = sample_start_goal(scenario, rng, min_start_goal, grid=grid)
+        if start_goal is None:
+            continue
+        start, goal = start_goal
+        if grid.connected(start[:2], goal):
+            return Scenario(bounds, tuple(polys), start, goal, name="random")
+    raise RuntimeError(f"no reachable random map after {max_tries} tries; lower n_obstacles")
+
+
+def sample_start_goal(
+    scenario: Scenario,
+    rng: np.random.Generator,
+    min_distance: float = 1.0,
+    grid: Any = None,
+    tries: int = 200,
+) -> tuple[tuple[float, float, float], tuple[float, float]] | None:
+    """Draw a start pose and a goal in free space, ``min_distance`` metres apart, or None."""
+    from facl_nav.envs.planning import OccupancyGrid
+
+    grid = grid if grid is not None else OccupancyGrid(scenario, clearance=START_CLEARANCE)
+    rows, cols = np.nonzero(grid.free)
+    if len(rows) < 2:
+        return None
+    res = grid.resolution
+    for _ in range(tries):
+        i, j = rng.integers(len(rows), size=2)
+        s = (
+            grid.xs[cols[i]] + rng.uniform(-res / 2, res / 2),
+            grid.ys[rows[i]] + rng.uniform(-res / 2, res / 2),
+        )
+        g = (grid.xs[cols[j]], grid.ys[rows[j]])
+        if np.hypot(s[0] - g[0], s[1] - g[1]) < min_distance:
+            continue
+        if scenario.clearance(*s) <= START_CLEARANCE:
+            continue
+        return (float(s[0]), float(s[1]), float(rng.uniform(-np.pi, np.pi))), (
+            float(g[0]),
+            float(g[1]),
+        )
+    return None
+
+
+ScenarioFactory = Callable[[np.random.Generator], Scenario]

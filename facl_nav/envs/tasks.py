@@ -1,0 +1,374 @@
+"""The paper's three behaviours as tasks: observation, action decoding, reward, termination.
+
+A task knows nothing of the body that produced the readings: the simulated pymunk robot
+and the physical Pioneer over P2OS feed it the same :class:`Reading` and get the same
+observations and rewards back (DESIGN.md section 1).
+
+Rewards follow section 4 of the paper with the sign reading of DESIGN.md section 4:
+
+goal seeking (4.1), with theta = theta_Rb after the step and theta_dot its rate over the step:
+  far from the goal: +1 if theta * theta_dot < 0 and Vit = 0 (turning towards it on the spot),
+  +1 if |theta| < 1 deg and Vit != 0 (aligned and moving), 0 if theta * theta_dot = 0 and
+  Vit = 0, -1 otherwise; close to the goal (within ``close_radius``): +1 if theta * theta_dot < 0
+  and Vit = 0, -1 otherwise.
+obstacle avoidance (4.2), from the sonar groups of the state the action was chosen in:
+  +1 if min(right groups) < min(left groups) and Vrot > 0 (turning left, away),
+  +1 if min(right groups) > min(left groups) and Vrot < 0, -1 otherwise.
+fusion (4.3): 0.7 * avoidance + 0.3 * goal seeking.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from facl_nav.envs.pioneer import (
+    CONTROL_PERIOD,
+    NUM_SONARS,
+    SONAR_GROUPS,
+    SONAR_MAX_RANGE,
+    SONAR_MIN_RANGE,
+)
+from facl_nav.envs.scenarios import MAX_MAP_SIDE
+
+#: Goal-seeking rotations (deg/s) and translations (mm/s); discrete index = 3 * i_rot + i_trans.
+GOAL_ROTATIONS_DEG_S = (-20.0, -10.0, -5.0, 0.0, 5.0, 10.0, 20.0)
+GOAL_TRANSLATIONS_MM_S = (0.0, 150.0, 350.0)
+#: Avoidance and fusion rotations (deg/s); the translation follows :func:`frontal_speed`.
+AVOID_ROTATIONS_DEG_S = (-20.0, -10.0, 0.0, 10.0, 20.0)
+#: Top translation (mm/s) of every behaviour.
+MAX_TRANSLATION_MM_S = 350.0
+#: Frontal distance (m) at which the translation law gives 0 and at which it reaches the top.
+FRONTAL_STOP_DISTANCE = 0.25
+FRONTAL_FULL_SPEED_DISTANCE = 1.0
+#: Distance (m) within which the goal counts as reached.
+GOAL_RADIUS = 0.3
+#: "Aligned with the goal" tolerance of the goal reward (rad).
+ALIGN_TOLERANCE = np.deg2rad(1.0)
+#: |theta * theta_dot| below this (rad^2/s) counts as zero in the goal reward.
+RATE_ZERO_TOLERANCE = 1e-6
+#: The fusion's reward weights (avoidance, goal seeking), section 4.3.
+FUSION_WEIGHTS = (0.7, 0.3)
+#: Upper bound of the goal-distance observation (m): the diagonal of the largest map.
+MAX_GOAL_DISTANCE = float(np.hypot(MAX_MAP_SIDE, MAX_MAP_SIDE))
+
+TASK_NAMES = ("goal_seeking", "obstacle_avoidance", "fused")
+ACTION_TYPES = ("continuous", "discrete")
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What a body reports after a control period.
+
+    sonar: the 8 ranges (m), ring index 0..7; pose: x (m), y (m), theta (rad) in the
+    world (or odometry) frame; collision: touching a wall, a bumper or a stall.
+    """
+
+    sonar: np.ndarray
+    pose: np.ndarray
+    collision: bool
+
+
+@dataclass(frozen=True)
+class Command:
+    """A velocity command: rotation (deg/s, + is CCW) and translation (mm/s)."""
+
+    rot_deg_s: float
+    trans_mm_s: float
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """The task's verdict on one transition."""
+
+    observation: np.ndarray
+    reward: float
+    terminated: bool
+    is_success: bool
+    reward_terms: dict[str, float]
+
+
+def wrap_angle(a: float) -> float:
+    """The angle wrapped to (-pi, pi] (rad)."""
+    w = (a + np.pi) % (2 * np.pi) - np.pi
+    return float(np.pi if w == -np.pi else w)
+
+
+def sonar_groups(sonar: np.ndarray) -> np.ndarray:
+    """The four avoidance inputs (m): min(d90,d50), min(d30,d10), min(g10,g30), min(g90,g50)."""
+    return np.array([min(sonar[a], sonar[b]) for a, b in SONAR_GROUPS], dtype=np.float64)
+
+
+def goal_polar(pose: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
+    """theta_Rb (rad, + when the goal is on the left) and rho_b (m) of the goal."""
+    dx, dy = goal[0] - pose[0], goal[1] - pose[1]
+    return wrap_angle(np.arctan2(dy, dx) - pose[2]), float(np.hypot(dx, dy))
+
+
+def frontal_speed(groups: np.ndarray) -> float:
+    """The avoidance translation law (mm/s), a ramp on the frontal distance (figure 5)."""
+    front = min(groups[1], groups[2])
+    span = FRONTAL_FULL_SPEED_DISTANCE - FRONTAL_STOP_DISTANCE
+    return MAX_TRANSLATION_MM_S * float(np.clip((front - FRONTAL_STOP_DISTANCE) / span, 0.0, 1.0))
+
+
+def goal_reward(theta: float, theta_dot: float, trans_mm_s: float, close: bool) -> float:
+    """The goal-seeking reinforcement of section 4.1 (DESIGN.md sign reading)."""
+    product = theta * theta_dot
+    on_spot = trans_mm_s == 0.0
+    if on_spot and product < -RATE_ZERO_TOLERANCE:
+        return 1.0
+    if close:
+        return -1.0
+    if abs(theta) < ALIGN_TOLERANCE and not on_spot:
+        return 1.0
+    if on_spot and abs(product) <= RATE_ZERO_TOLERANCE:
+        return 0.0
+    return -1.0
+
+
+def avoidance_reward(groups: np.ndarray, rot_deg_s: float) -> float:
+    """The obstacle-avoidance reinforcement of section 4.2."""
+    right, left = min(groups[0], groups[1]), min(groups[2], groups[3])
+    if right < left and rot_deg_s > 0:
+        return 1.0
+    if right > left and rot_deg_s < 0:
+        return 1.0
+    return -1.0
+
+
+class Task:
+    """One behaviour of the paper. Build it with :func:`make_task`.
+
+    The task holds the little state a reward needs (the previous goal bearing and sonar
+    groups); :meth:`reset` starts it, :meth:`step` judges each transition.
+    """
+
+    name: str = ""
+    uses_goal: bool = True
+    uses_sonar: bool = True
+
+    def __init__(
+        self,
+        action_type: str = "continuous",
+        include_raw_sonar: bool = False,
+        goal_radius: float = GOAL_RADIUS,
+        close_radius: float | None = None,
+    ) -> None:
+        if action_type not in ACTION_TYPES:
+            raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
+        if not goal_radius > 0:
+            raise ValueError(f"goal_radius must be > 0 m, got {goal_radius}")
+        self.action_type = action_type
+        self.include_raw_sonar = bool(include_raw_sonar)
+        self.goal_radius = float(goal_radius)
+        #: "Close to the goal" of the goal reward (m); by default the success radius.
+        self.close_radius = float(goal_radius if close_radius is None else close_radius)
+        self.observation_space = self._observation_space()
+        self.action_space = self._action_space()
+        self._goal = np.zeros(2)
+        self._theta = 0.0
+        self._groups = np.full(4, SONAR_MAX_RANGE)
+
+    # --- spaces ---------------------------------------------------------------------
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """Names of the observation entries, in order."""
+        names: tuple[str, ...] = ()
+        if self.uses_sonar:
+            names += ("min_d90_d50", "min_d30_d10", "min_g10_g30", "min_g90_g50")
+        if self.uses_goal:
+            names += ("theta_rb", "rho_b")
+        if self.include_raw_sonar:
+            names += tuple(f"sonar{i}" for i in range(NUM_SONARS))
+        return names
+
+    def _observation_space(self) -> spaces.Box:
+        low, high = [], []
+        if self.uses_sonar:
+            low += [SONAR_MIN_RANGE] * 4
+            high += [SONAR_MAX_RANGE] * 4
+        if self.uses_goal:
+            low += [-np.pi, 0.0]
+            high += [np.pi, MAX_GOAL_DISTANCE]
+        if self.include_raw_sonar:
+            low += [SONAR_MIN_RANGE] * NUM_SONARS
+            high += [SONAR_MAX_RANGE] * NUM_SONARS
+        return spaces.Box(np.array(low, np.float32), np.array(high, np.float32), dtype=np.float32)
+
+    @property
+    def rotations_deg_s(self) -> tuple[float, ...]:
+        """The discrete rotations (deg/s)."""
+        return AVOID_ROTATIONS_DEG_S
+
+    @property
+    def translations_mm_s(self) -> tuple[float, ...] | None:
+        """The discrete translations (mm/s), or None when the frontal law sets them."""
+        return None
+
+    @property
+    def n_discrete(self) -> int:
+        """Number of discrete actions."""
+        n = len(self.rotations_deg_s)
+        return n * (len(self.translations_mm_s) if self.translations_mm_s else 1)
+
+    def _action_space(self) -> spaces.Space:
+        if self.action_type == "discrete":
+            return spaces.Discrete(self.n_discrete)
+        dim = 2 if self.translations_mm_s else 1
+        return spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
+
+    # --- actions ---------------------------------------------------------------------
+    def discrete_command(self, index: int) -> tuple[float, float | None]:
+        """(rotation deg/s, translation mm/s or None for the frontal law) of an index."""
+        trans = self.translations_mm_s
+        if trans:
+            return self.rotations_deg_s[index // len(trans)], trans[index % len(trans)]
+        return self.rotations_deg_s[index], None
+
+    def decode_action(self, action: Any) -> Command:
+        """The command (deg/s, mm/s) of an action taken in the current state.
+
+        Discrete: an integer index in [0, n). Continuous: a Box vector in [-1, 1], clipped;
+        component 0 scales to +-20 deg/s, component 1 (goal seeking) maps [-1, 1] to
+        [0, 350] mm/s. Raises ValueError for a wrong shape, a NaN or an index out of range.
+        """
+        if self.action_type == "discrete":
+            arr = np.asarray(action)
+            if arr.size != 1 or not np.issubdtype(arr.dtype, np.integer):
+                if not (arr.size == 1 and np.issubdtype(arr.dtype, np.floating)
+                        and float(arr) == int(float(arr))):  # fmt: skip
+                    raise ValueError(
+                        f"a discrete action must be one integer in [0, {self.n_discrete}),"
+                        f" got {action!r}"
+                    )
+            index = int(arr.reshape(()))
+            if not 0 <= index < self.n_discrete:
+                raise ValueError(
+                    f"action index {index} out of range: allowed 0..{self.n_discrete - 1}"
+                )
+            rot, trans = self.discrete_command(index)
+        else:
+            arr = np.asarray(action, dtype=np.float64)
+            shape = self.action_space.shape
+            if arr.shape != shape and arr.size == shape[0]:
+                arr = arr.reshape(shape)
+            if arr.shape != shape:
+                raise ValueError(f"a continuous action must have shape {shape}, got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"the action has a NaN or infinite entry: {arr.tolist()}")
+            arr = np.clip(arr, -1.0, 1.0)
+            rot = float(arr[0]) * max(self.rotations_deg_s)
+            trans = (
+                float(arr[1] + 1.0) * 0.5 * max(self.translations_mm_s)
+                if self.translations_mm_s
+                else None
+            )
+        if trans is None:
+            trans = frontal_speed(self._groups)
+        return Command(float(rot), float(trans))
+
+    def command_to_action(self, rot_deg_s: float, trans_mm_s: float) -> np.ndarray:
+        """The continuous action that decodes to this command (the inverse of decode)."""
+        a = [rot_deg_s / max(self.rotations_deg_s)]
+        if self.translations_mm_s:
+            a.append(2.0 * trans_mm_s / max(self.translations_mm_s) - 1.0)
+        return np.clip(np.array(a, dtype=np.float32), -1.0, 1.0)
+
+    # --- transitions -----------------------------------------------------------------
+    def reset(self, reading: Reading, goal: np.ndarray | None) -> np.ndarray:
+        """Start an episode at this reading with this goal (m); returns the observation."""
+        self._goal = np.zeros(2) if goal is None else np.asarray(goal, dtype=np.float64)
+        self._theta, _ = goal_polar(reading.pose, self._goal)
+        self._groups = sonar_groups(reading.sonar)
+        return self._observation(reading)
+
+    def distance_to_goal(self, reading: Reading) -> float:
+        """Distance (m) from the robot to the goal."""
+        return goal_polar(reading.pose, self._goal)[1]
+
+    def step(self, reading: Reading, command: Command) -> StepResult:
+        """Judge the transition that ended in ``reading`` under ``command``."""
+        theta, rho = goal_polar(reading.pose, self._goal)
+        theta_dot = wrap_angle(theta - self._theta) / CONTROL_PERIOD
+        terms = self._reward_terms(theta, theta_dot, rho, command)
+        reward = self._combine(terms)
+        reached = self.uses_goal and rho < self.goal_radius and not reading.collision
+        success = reached if self.uses_goal else not reading.collision
+        terminated = bool(reading.collision or reached)
+        self._theta = theta
+        self._groups = sonar_groups(reading.sonar)
+        return StepResult(self._observation(reading), reward, terminated, bool(success), terms)
+
+    def _reward_terms(
+        self, theta: float, theta_dot: float, rho: float, command: Command
+    ) -> dict[str, float]:
+        terms = {}
+        if self.uses_sonar:
+            terms["avoidance"] = avoidance_reward(self._groups, command.rot_deg_s)
+        if self.uses_goal:
+            close = rho < self.close_radius
+            terms["goal"] = goal_reward(theta, theta_dot, command.trans_mm_s, close)
+        return terms
+
+    def _combine(self, terms: dict[str, float]) -> float:
+        return float(sum(terms.values()))
+
+    def _observation(self, reading: Reading) -> np.ndarray:
+        parts = []
+        if self.uses_sonar:
+            parts.append(sonar_groups(reading.sonar))
+        if self.uses_goal:
+            theta, rho = goal_polar(reading.pose, self._goal)
+            parts.append([theta, min(rho, MAX_GOAL_DISTANCE)])
+        if self.include_raw_sonar:
+            parts.append(reading.sonar)
+        obs = np.concatenate(parts).astype(np.float32)
+        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+
+
+class GoalSeeking(Task):
+    """Section 4.1: inputs theta_Rb and rho_b; 7 x 3 actions."""
+
+    name = "goal_seeking"
+    uses_sonar = False
+
+    @property
+    def rotations_deg_s(self) -> tuple[float, ...]:
+        return GOAL_ROTATIONS_DEG_S
+
+    @property
+    def translations_mm_s(self) -> tuple[float, ...] | None:
+        return GOAL_TRANSLATIONS_MM_S
+
+
+class ObstacleAvoidance(Task):
+    """Section 4.2: inputs the four sonar groups; 5 rotations, frontal translation law."""
+
+    name = "obstacle_avoidance"
+    uses_goal = False
+
+
+class FusedNavigation(Task):
+    """Section 4.3: the four groups, theta_Rb and rho_b; reward 0.7 avoid + 0.3 goal."""
+
+    name = "fused"
+
+    def _combine(self, terms: dict[str, float]) -> float:
+        w_avoid, w_goal = FUSION_WEIGHTS
+        return w_avoid * terms["avoidance"] + w_goal * terms["goal"]
+
+
+TASKS: dict[str, type[Task]] = {
+    cls.name: cls for cls in (GoalSeeking, ObstacleAvoidance, FusedNavigation)
+}
+
+
+def make_task(name: str, action_type: str = "continuous", **kwargs: Any) -> Task:
+    """The task of a behaviour: ``goal_seeking``, ``obstacle_avoidance`` or ``fused``."""
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; allowed: {', '.join(TASK_NAMES)}")
+    return TASKS[name](action_type=action_type, **kwargs)
