@@ -1,0 +1,286 @@
+"""Stable-Baselines3 baselines (PPO, DQN, A2C, SAC) with one documented hyperparameter table.
+
+Everything an SB3 baseline needs to be compared fairly with FACL lives here:
+
+* :data:`HYPERPARAMS`, one table: algorithm -> env id -> constructor keyword arguments.
+  The starting points are rl-baselines3-zoo's classic-control settings (``hyperparams/*.yml``
+  of the zoo); what we changed and why is written next to each entry.
+* :data:`ACTION_TYPES`: the env action variant each algorithm uses (``action_type=`` kwarg of
+  the facl-nav envs). DQN needs ``"discrete"``; SAC needs ``"continuous"``.
+* :func:`configure_torch`: torch's thread count is fixed explicitly (and returned, so that
+  callers record it); results are reproducible for a given seed and thread count.
+* :func:`make_baseline`: builds the model on CPU (``device="cpu"``) over a ``DummyVecEnv``
+  (never ``SubprocVecEnv``: the machines here have 2 cores and runs are parallelised
+  across processes instead).
+* :class:`StopAtBudget`: an SB3 callback that stops training at an exact env-step budget
+  (PPO and DQN otherwise overshoot to the end of their rollout / train_freq chunk).
+
+Observations are rescaled to [-1, 1] from the env's finite Box bounds with Gymnasium's
+``RescaleObservation`` wrapper (:func:`wrap_observation`), a fixed affine map applied to the
+training and the evaluation env alike. It replaces the zoo's ``normalize: true``
+(``VecNormalize``), whose running statistics would have to be carried into evaluation.
+
+PPO uses the discrete action variant. Measured on the three tasks (see
+``benchmarks/RESULTS.md``), it learned faster with the paper's discrete action sets than
+with the continuous Box and a Gaussian policy, so that is the variant we document as its
+best; the table value can be changed per task with ``ACTION_TYPES``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+#: The tasks, by env id.
+GOAL = "facl_nav/GoalSeeking-v0"
+AVOID = "facl_nav/ObstacleAvoidance-v0"
+FUSED = "facl_nav/FusedNavigation-v0"
+TASK_IDS = (GOAL, AVOID, FUSED)
+
+#: Default torch intra-op threads per run (one run per core on a 2-core machine).
+DEFAULT_TORCH_THREADS = 1
+
+#: Env action variant per algorithm.
+ACTION_TYPES: dict[str, str] = {
+    "ppo": "discrete",
+    "dqn": "discrete",
+    "a2c": "discrete",
+    "sac": "continuous",
+}
+
+
+def _linear(start: float) -> Callable[[float], float]:
+    """The zoo's ``lin_<start>`` schedule: ``start * progress_remaining`` (1 -> 0)."""
+
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * start
+
+    schedule.__name__ = f"lin_{start:g}"
+    return schedule
+
+
+# --- the table ------------------------------------------------------------------------
+# Keys are SB3 constructor kwargs, plus "n_envs" (DummyVecEnv copies) and "rescale_obs".
+#
+# PPO: zoo CartPole-v1 ("Tuned"): n_envs 8, n_steps 32, batch 256, gae_lambda 0.8,
+#   gamma 0.98, n_epochs 20, ent_coef 0, lr lin_1e-3, clip lin_0.2. We keep it, with
+#   gamma 0.99 on the goal-directed tasks (episodes reach 600-1000 steps of 0.1 s and the
+#   goal is tens of steps away), and ent_coef 0.01 on avoidance (a 5-action task where an
+#   early deterministic "turn forever" policy collects a positive reward).
+# DQN: zoo MountainCar-v0 ("Tuned"): lr 4e-3, batch 128, buffer 10k, learning_starts 1000,
+#   gamma 0.98, target_update_interval 600, train_freq 16, gradient_steps 8,
+#   exploration_fraction 0.2, final eps 0.07, net [256, 256]. SB3's own DQN defaults
+#   (learning_starts 100 in 2.x but buffer 1e6, train_freq 4, target every 10k steps,
+#   exploration over 10 % of the run) barely move on budgets of a few 10k steps.
+#   gamma 0.99 on the goal-directed tasks, as for PPO.
+# A2C: zoo CartPole-v1: n_envs 8, ent_coef 0 (the rest are SB3 defaults).
+# SAC: zoo Pendulum-v1: lr 1e-3 (the rest are SB3 defaults), with learning_starts lowered
+#   to 1000 to fit small budgets.
+_PPO_BASE: dict[str, Any] = {
+    "n_envs": 8,
+    "n_steps": 32,
+    "batch_size": 256,
+    "gae_lambda": 0.8,
+    "gamma": 0.98,
+    "n_epochs": 20,
+    "ent_coef": 0.0,
+    "learning_rate": _linear(1e-3),
+    "clip_range": _linear(0.2),
+    "rescale_obs": True,
+}
+_DQN_BASE: dict[str, Any] = {
+    "n_envs": 1,
+    "learning_rate": 4e-3,
+    "batch_size": 128,
+    "buffer_size": 10_000,
+    "learning_starts": 1000,
+    "gamma": 0.98,
+    "target_update_interval": 600,
+    "train_freq": 16,
+    "gradient_steps": 8,
+    "exploration_fraction": 0.2,
+    "exploration_final_eps": 0.07,
+    "policy_kwargs": {"net_arch": [256, 256]},
+    "rescale_obs": True,
+}
+_A2C_BASE: dict[str, Any] = {"n_envs": 8, "ent_coef": 0.0, "rescale_obs": True}
+_SAC_BASE: dict[str, Any] = {
+    "n_envs": 1,
+    "learning_rate": 1e-3,
+    "learning_starts": 1000,
+    "rescale_obs": True,
+}
+
+#: algorithm -> env id -> keyword arguments (see the comments above for the sources).
+HYPERPARAMS: dict[str, dict[str, dict[str, Any]]] = {
+    "ppo": {
+        GOAL: {**_PPO_BASE, "gamma": 0.99},
+        AVOID: {**_PPO_BASE, "ent_coef": 0.01},
+        FUSED: {**_PPO_BASE, "gamma": 0.99},
+    },
+    "dqn": {
+        GOAL: {**_DQN_BASE, "gamma": 0.99},
+        AVOID: dict(_DQN_BASE),
+        FUSED: {**_DQN_BASE, "gamma": 0.99},
+    },
+    "a2c": {task: dict(_A2C_BASE) for task in TASK_IDS},
+    "sac": {task: dict(_SAC_BASE) for task in TASK_IDS},
+}
+
+#: Settings for an env id that is not in the table (tests, user envs): the zoo's bases.
+DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
+    "ppo": _PPO_BASE,
+    "dqn": _DQN_BASE,
+    "a2c": _A2C_BASE,
+    "sac": _SAC_BASE,
+}
+
+ALGORITHMS = tuple(HYPERPARAMS)
+
+
+def _algo_class(algo: str) -> type:
+    from stable_baselines3 import A2C, DQN, PPO, SAC
+
+    return {"ppo": PPO, "dqn": DQN, "a2c": A2C, "sac": SAC}[algo]
+
+
+def _check_algo(algo: str) -> str:
+    key = algo.lower()
+    if key not in HYPERPARAMS:
+        raise ValueError(f"unknown SB3 algorithm {algo!r}; allowed: {', '.join(ALGORITHMS)}")
+    return key
+
+
+def hyperparameters(algo: str, env_id: str | None) -> dict[str, Any]:
+    """A copy of the table entry for ``algo`` on ``env_id`` (the zoo base if not listed)."""
+    key = _check_algo(algo)
+    table = HYPERPARAMS[key].get(env_id) if env_id else None
+    return dict(table if table is not None else DEFAULT_HYPERPARAMS[key])
+
+
+def describe_hyperparameters(params: dict[str, Any]) -> dict[str, Any]:
+    """The table entry in JSON-friendly form (schedules become their ``lin_x`` names)."""
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        out[key] = value.__name__ if callable(value) else value
+    return out
+
+
+def configure_torch(threads: int = DEFAULT_TORCH_THREADS) -> int:
+    """Fix torch's intra-op thread count; returns the count now in force."""
+    import torch
+
+    if threads < 1:
+        raise ValueError(f"torch threads must be a positive integer, got {threads}")
+    torch.set_num_threads(int(threads))
+    return int(torch.get_num_threads())
+
+
+def wrap_observation(env: gym.Env) -> gym.Env:
+    """Rescale a finite Box observation to [-1, 1] (other spaces are returned unchanged)."""
+    space = env.observation_space
+    if (
+        isinstance(space, gym.spaces.Box)
+        and np.all(np.isfinite(space.low))
+        and np.all(np.isfinite(space.high))
+    ):
+        low = np.full(space.shape, -1.0, dtype=np.float32)
+        high = np.full(space.shape, 1.0, dtype=np.float32)
+        return gym.wrappers.RescaleObservation(env, low, high)
+    return env
+
+
+def _stop_at_budget_class() -> type:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class StopAtBudget(BaseCallback):
+        """Stop SB3 training once ``budget`` env steps (over all env copies) were taken."""
+
+        def __init__(self, budget: int) -> None:
+            super().__init__(verbose=0)
+            self.budget = int(budget)
+
+        def _on_step(self) -> bool:
+            return self.num_timesteps < self.budget
+
+    return StopAtBudget
+
+
+def stop_at_budget(budget: int) -> Any:
+    """An SB3 callback that ends ``learn`` after exactly ``budget`` env steps (see module)."""
+    return _stop_at_budget_class()(budget)
+
+
+def make_baseline(
+    algo: str,
+    env: gym.Env | Callable[[], gym.Env] | str,
+    seed: int,
+    env_id: str | None = None,
+    torch_threads: int = DEFAULT_TORCH_THREADS,
+    env_kwargs: dict[str, Any] | None = None,
+    **overrides: Any,
+) -> Any:
+    """Build an SB3 model with the table's hyperparameters, on CPU.
+
+    Args:
+        algo: ``"ppo"``, ``"dqn"``, ``"a2c"`` or ``"sac"``.
+        env: an env id, an env factory (called once per ``n_envs`` copy), or an env
+            (then ``n_envs`` is forced to 1). An id gets ``action_type`` from
+            :data:`ACTION_TYPES` unless ``env_kwargs`` sets it.
+        seed: seed of the model and of the env copies (copy ``i`` is seeded ``seed + i``).
+        env_id: the id whose table entry to use (defaults to ``env`` when it is an id).
+        torch_threads: torch intra-op threads, set with :func:`configure_torch`.
+        env_kwargs: kwargs for ``gym.make`` when ``env`` is an id.
+        **overrides: replace table entries (``n_envs`` and ``rescale_obs`` included).
+
+    Returns:
+        The SB3 model; ``model.facl_nav_info`` records the hyperparameters used and the
+        torch thread count.
+    """
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    key = _check_algo(algo)
+    if isinstance(env, str):
+        env_id = env_id or env
+        kwargs = {"action_type": ACTION_TYPES[key], **(env_kwargs or {})}
+        ident = env
+
+        def factory() -> gym.Env:
+            return gym.make(ident, **kwargs)
+
+    elif isinstance(env, gym.Env):
+        single = env
+        overrides.setdefault("n_envs", 1)
+
+        def factory() -> gym.Env:
+            return single
+
+    else:
+        factory = env
+
+    params = hyperparameters(key, env_id)
+    params.update(overrides)
+    n_envs = int(params.pop("n_envs", 1))
+    rescale = bool(params.pop("rescale_obs", False))
+    if isinstance(env, gym.Env) and n_envs != 1:
+        raise ValueError("pass an env factory or an id (not an env instance) to use n_envs > 1")
+    threads = configure_torch(torch_threads)
+
+    def make_one() -> gym.Env:
+        e = factory()
+        return wrap_observation(e) if rescale else e
+
+    vec = DummyVecEnv([make_one for _ in range(n_envs)])
+    model = _algo_class(key)("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, **params)
+    model.facl_nav_info = {
+        "algo": key,
+        "env_id": env_id,
+        "n_envs": n_envs,
+        "rescale_obs": rescale,
+        "hyperparameters": describe_hyperparameters(params),
+        "torch_threads": threads,
+    }
+    return model

@@ -1,0 +1,107 @@
+"""The agents the benchmark knows, each with its env variant, constructor and training call.
+
+An :class:`AgentEntry` tells the harness how to treat one agent so that all agents can be
+driven identically: which ``action_type`` of the env it uses, how to build it from an env
+factory and a seed, how to train it for an exact number of env steps, and which wrapper
+(if any) its evaluation env needs so that it sees the observations it was trained on.
+
+* ``facl``: :class:`facl_nav.agents.facl.FACL` on the continuous action variant, with its
+  own default parameters (the paper's, per task).
+* ``ppo``, ``dqn``, ``a2c``, ``sac``: Stable-Baselines3 with the table of
+  :mod:`facl_nav.agents.baselines` (CPU, torch threads fixed).
+
+Register another agent by adding an entry to :data:`AGENTS`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+
+EnvFactory = Callable[[], gym.Env]
+
+
+@dataclass(frozen=True)
+class AgentEntry:
+    """How the harness builds, trains and evaluates one kind of agent."""
+
+    name: str
+    #: env id -> the env's ``action_type`` kwarg for this agent.
+    action_type: Callable[[str], str]
+    #: (training env factory, seed, env id, torch threads) -> agent with ``predict``.
+    build: Callable[[EnvFactory, int, str, int], Any]
+    #: (agent, env-step budget) -> None; trains for exactly the budget.
+    learn: Callable[[Any, int], None]
+    #: (evaluation env, env id) -> the env as the agent must see it.
+    wrap_eval_env: Callable[[gym.Env, str], gym.Env] = field(default=lambda env, env_id: env)
+    #: env id -> JSON-friendly description of the agent's parameters (part of the run id).
+    describe: Callable[[str], dict[str, Any]] = field(default=lambda env_id: {})
+
+
+# --- FACL -----------------------------------------------------------------------------
+def _facl_build(make_env: EnvFactory, seed: int, env_id: str, torch_threads: int) -> Any:
+    from facl_nav.agents.facl import FACL
+
+    return FACL(make_env(), seed=seed)
+
+
+def _facl_learn(agent: Any, steps: int) -> None:
+    agent.learn(total_timesteps=steps)
+
+
+# --- Stable-Baselines3 ------------------------------------------------------------------
+def _sb3_entry(algo: str) -> AgentEntry:
+    def action_type(env_id: str) -> str:
+        from facl_nav.agents.baselines import ACTION_TYPES
+
+        return ACTION_TYPES[algo]
+
+    def build(make_env: EnvFactory, seed: int, env_id: str, torch_threads: int) -> Any:
+        from facl_nav.agents.baselines import make_baseline
+
+        return make_baseline(algo, make_env, seed=seed, env_id=env_id, torch_threads=torch_threads)
+
+    def learn(agent: Any, steps: int) -> None:
+        from facl_nav.agents.baselines import stop_at_budget
+
+        agent.learn(total_timesteps=steps, callback=stop_at_budget(steps), progress_bar=False)
+
+    def wrap_eval_env(env: gym.Env, env_id: str) -> gym.Env:
+        from facl_nav.agents.baselines import hyperparameters, wrap_observation
+
+        if hyperparameters(algo, env_id).get("rescale_obs", False):
+            return wrap_observation(env)
+        return env
+
+    def describe(env_id: str) -> dict[str, Any]:
+        from facl_nav.agents.baselines import describe_hyperparameters, hyperparameters
+
+        return {
+            "action_type": action_type(env_id),
+            "hyperparameters": describe_hyperparameters(hyperparameters(algo, env_id)),
+        }
+
+    return AgentEntry(algo, action_type, build, learn, wrap_eval_env, describe)
+
+
+AGENTS: dict[str, AgentEntry] = {
+    "facl": AgentEntry(
+        "facl",
+        action_type=lambda env_id: "continuous",
+        build=_facl_build,
+        learn=_facl_learn,
+        describe=lambda env_id: {"action_type": "continuous"},
+    ),
+    **{algo: _sb3_entry(algo) for algo in ("ppo", "dqn", "a2c", "sac")},
+}
+
+
+def get_agent(name: str) -> AgentEntry:
+    """The entry of an agent name; ValueError naming the allowed ones otherwise."""
+    try:
+        return AGENTS[name]
+    except KeyError:
+        raise ValueError(f"unknown agent {name!r}; allowed: {', '.join(AGENTS)}") from None

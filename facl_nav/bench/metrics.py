@@ -1,0 +1,218 @@
+"""Evaluation episodes and their metrics: outcome rates, time to goal, SPL, return.
+
+One evaluation runs a policy for one episode on each of a fixed list of *evaluation seeds*
+(``env.reset(seed=s)``). The seeds are the same for every agent, so every agent meets the
+same held-out scenarios (with ``scenario="random"`` the seed draws the map).
+
+Outcome of an episode, judged on the last step's ``info`` (the categories are exclusive):
+
+* goal-directed tasks (goal seeking, fused navigation):
+  ``success`` if it terminated with ``info["is_success"]``; else ``collision`` if
+  ``info["collision"]``; else ``timeout`` if it was truncated; else ``other``.
+* obstacle avoidance (no goal; ``is_success`` means "no collision so far"):
+  ``collision`` if ``info["collision"]``; else ``success`` if it lasted to the time limit
+  (truncated) with ``info["is_success"]``; else ``other``. Its timeout rate is therefore 0,
+  and time to goal and SPL are not defined (``None``).
+
+Other metrics:
+
+* time to goal (s): steps of a successful goal-directed episode times the control period,
+  averaged over the successful episodes only (``None`` if none succeeded).
+* SPL, Success weighted by Path Length (Anderson et al., 2018):
+  ``mean_i S_i * l_i / max(p_i, l_i)`` with ``S_i`` the success indicator, ``l_i`` the
+  shortest start-goal path on the map inflated by the robot radius, ``p_i`` the length of
+  the path the robot drove (sum of the pose displacements, m). Episodes whose goal is
+  unreachable (``l_i`` infinite or NaN) are left out.
+* return: the undiscounted sum of the env's rewards (the paper's reward), per episode.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from facl_nav.envs.pioneer import CONTROL_PERIOD
+
+#: Env ids of tasks that have no goal (success means surviving to the time limit).
+GOAL_FREE_ENV_IDS = frozenset({"facl_nav/ObstacleAvoidance-v0"})
+
+#: Every metric an evaluation reports, with its unit, in report order.
+METRICS: dict[str, str] = {
+    "success_rate": "fraction",
+    "collision_rate": "fraction",
+    "timeout_rate": "fraction",
+    "mean_time_to_goal_s": "s",
+    "spl": "fraction",
+    "mean_return": "reward",
+}
+
+Policy = Callable[[Any], Any]
+ShortestPathFn = Callable[[Any, Sequence[float], Sequence[float]], float]
+
+
+@dataclass
+class EpisodeResult:
+    """What one evaluation episode did."""
+
+    seed: int
+    outcome: str  # "success" | "collision" | "timeout" | "other"
+    steps: int
+    time_s: float
+    episode_return: float
+    path_length_m: float
+    shortest_path_m: float | None
+    spl: float | None
+
+
+def _field(obj: Any, name: str) -> Any:
+    """``obj.name`` or ``obj[name]``; None if neither exists."""
+    if obj is None:
+        return None
+    if isinstance(obj, Mapping):
+        return obj.get(name)
+    return getattr(obj, name, None)
+
+
+def _xy(value: Any) -> tuple[float, float] | None:
+    """The first two numbers of a pose or point, or None."""
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=float).ravel()
+    if arr.size < 2:
+        return None
+    return float(arr[0]), float(arr[1])
+
+
+def default_shortest_path_fn() -> ShortestPathFn:
+    """The project's planner, ``facl_nav.envs.planning.shortest_path_length``."""
+    from facl_nav.envs.planning import shortest_path_length
+
+    return shortest_path_length
+
+
+def is_goal_directed(env_id: str | None, env: gym.Env) -> bool:
+    """Whether episodes of this env end at a goal (so time to goal and SPL are defined)."""
+    if env_id in GOAL_FREE_ENV_IDS:
+        return False
+    flag = getattr(env.unwrapped, "goal_directed", None)
+    if flag is not None:
+        return bool(flag)
+    return _field(getattr(env.unwrapped, "scenario", None), "goal") is not None
+
+
+def _to_env_action(action: Any, space: gym.Space) -> Any:
+    """Make a policy's action acceptable to ``env.step`` (a Discrete action becomes an int)."""
+    if isinstance(space, gym.spaces.Discrete):
+        return int(np.asarray(action).reshape(-1)[0])
+    return action
+
+
+def run_episode(
+    env: gym.Env,
+    policy: Policy,
+    seed: int,
+    goal_directed: bool,
+    shortest_path_fn: ShortestPathFn | None = None,
+    control_period_s: float = CONTROL_PERIOD,
+) -> EpisodeResult:
+    """Run one episode from ``env.reset(seed=seed)`` with ``policy(obs) -> action``."""
+    obs, info = env.reset(seed=seed)
+    scenario = getattr(env.unwrapped, "scenario", None)
+    start = _xy(info.get("pose")) or _xy(_field(scenario, "start"))
+    pos = start
+    path = 0.0
+    total = 0.0
+    steps = 0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = _to_env_action(policy(obs), env.action_space)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += float(reward)
+        steps += 1
+        new = _xy(info.get("pose"))
+        if new is not None and pos is not None:
+            path += math.hypot(new[0] - pos[0], new[1] - pos[1])
+        pos = new if new is not None else pos
+
+    collision = bool(info.get("collision", False))
+    is_success = bool(info.get("is_success", False))
+    if goal_directed:
+        if terminated and is_success:
+            outcome = "success"
+        elif collision:
+            outcome = "collision"
+        elif truncated:
+            outcome = "timeout"
+        else:
+            outcome = "other"
+    else:
+        if collision:
+            outcome = "collision"
+        elif truncated and is_success:
+            outcome = "success"
+        else:
+            outcome = "other"
+
+    shortest = spl = None
+    if goal_directed and shortest_path_fn is not None:
+        goal = _xy(_field(scenario, "goal"))
+        if start is not None and goal is not None:
+            shortest = float(shortest_path_fn(scenario, start, goal))
+            if math.isfinite(shortest):
+                success = 1.0 if outcome == "success" else 0.0
+                denom = max(path, shortest)
+                spl = success * shortest / denom if denom > 0 else success
+    return EpisodeResult(
+        seed=int(seed),
+        outcome=outcome,
+        steps=steps,
+        time_s=steps * control_period_s,
+        episode_return=total,
+        path_length_m=path,
+        shortest_path_m=shortest,
+        spl=spl,
+    )
+
+
+def summarize(episodes: Sequence[EpisodeResult], goal_directed: bool) -> dict[str, Any]:
+    """The metrics of :data:`METRICS` over a list of episodes (``None`` where undefined)."""
+    if not episodes:
+        raise ValueError("cannot summarise an empty list of episodes")
+    n = len(episodes)
+    outcomes = [e.outcome for e in episodes]
+    successes = [e for e in episodes if e.outcome == "success"]
+    spls = [e.spl for e in episodes if e.spl is not None]
+    return {
+        "success_rate": outcomes.count("success") / n,
+        "collision_rate": outcomes.count("collision") / n,
+        "timeout_rate": outcomes.count("timeout") / n,
+        "other_rate": outcomes.count("other") / n,
+        "mean_time_to_goal_s": (
+            float(np.mean([e.time_s for e in successes])) if goal_directed and successes else None
+        ),
+        "spl": float(np.mean(spls)) if goal_directed and spls else None,
+        "mean_return": float(np.mean([e.episode_return for e in episodes])),
+        "mean_episode_steps": float(np.mean([e.steps for e in episodes])),
+        "episodes": n,
+    }
+
+
+def evaluate(
+    env: gym.Env,
+    policy: Policy,
+    seeds: Iterable[int],
+    goal_directed: bool,
+    shortest_path_fn: ShortestPathFn | None = None,
+    control_period_s: float = CONTROL_PERIOD,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Run one episode per seed; returns (summary metrics, per-episode records)."""
+    episodes = [
+        run_episode(env, policy, s, goal_directed, shortest_path_fn, control_period_s)
+        for s in seeds
+    ]
+    return summarize(episodes, goal_directed), [asdict(e) for e in episodes]

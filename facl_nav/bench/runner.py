@@ -1,0 +1,286 @@
+"""One benchmark run: train one agent on one env with one seed, evaluating periodically.
+
+A run is described by a :class:`RunSpec` and executed by :func:`execute_run`, which never
+raises for an ordinary error: it returns a record with ``status="error"`` and the
+traceback, so that a sweep reports the crash and goes on.
+
+Fairness, per run:
+
+* the training env is ``gym.make(env_id, action_type=<agent's>, scenario=<spec>)``,
+  seeded by the agent with the run seed;
+* the env-step budget counts every ``step`` of every training env copy (a wrapper counts
+  them), and SB3 is stopped exactly at the budget;
+* the evaluations run at env steps 0, ``eval_every``, ``2 * eval_every``, ... and at the
+  end, on a separate evaluation env, one episode per evaluation seed
+  ``eval_seed_base + i`` (i < ``eval_episodes``), with the agent's deterministic
+  ``predict``. Evaluation seeds are the same for every agent and disjoint from the
+  training seeds (which must be below ``eval_seed_base``);
+* wall time is training time only: the time spent evaluating is subtracted.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import random
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import facl_nav
+from facl_nav.bench.agents import get_agent
+from facl_nav.bench.metrics import default_shortest_path_fn, evaluate, is_goal_directed
+
+#: First evaluation seed. Training seeds must be smaller, so the two never meet.
+EVAL_SEED_BASE = 1_000_000
+#: Bump when the meaning of a run record changes (part of the run id).
+RECORD_VERSION = 1
+
+ProgressFn = Callable[[int], None]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything that defines one run (and so its id)."""
+
+    env_id: str
+    agent: str
+    seed: int
+    steps: int
+    eval_every: int
+    eval_episodes: int
+    scenario: str | None = "random"
+    eval_seed_base: int = EVAL_SEED_BASE
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "eval_every", "eval_episodes", "torch_threads"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not 0 <= self.seed < self.eval_seed_base:
+            raise ValueError(
+                f"training seed must be in [0, {self.eval_seed_base}) so that it never equals "
+                f"an evaluation seed, got {self.seed}"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The spec as plain data (what a worker process receives)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunSpec:
+        """Inverse of :meth:`to_dict`."""
+        return cls(**data)
+
+    def identity(self) -> dict[str, Any]:
+        """What makes two runs the same: the spec, the agent's parameters, the record format."""
+        return {
+            **self.to_dict(),
+            "agent_params": get_agent(self.agent).describe(self.env_id),
+            "record_version": RECORD_VERSION,
+        }
+
+    @property
+    def run_id(self) -> str:
+        """A file-name-safe id: env, agent, seed and a hash of :meth:`identity`."""
+        digest = hashlib.sha1(
+            json.dumps(self.identity(), sort_keys=True, default=str).encode()
+        ).hexdigest()[:10]
+        env = self.env_id.replace("/", "_")
+        return f"{env}__{self.agent}__seed{self.seed}__{digest}"
+
+
+def hardware_info() -> dict[str, Any]:
+    """The machine and library versions a run executed on."""
+    info: dict[str, Any] = {
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "processor": _cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "gymnasium": gym.__version__,
+        "facl_nav": facl_nav.__version__,
+    }
+    try:
+        import stable_baselines3
+        import torch
+
+        info["torch"] = torch.__version__
+        info["stable_baselines3"] = stable_baselines3.__version__
+    except ImportError:  # pragma: no cover - the baselines extra is not installed
+        pass
+    return info
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+class _Clock:
+    """Counts training env steps, fires the periodic evaluations, reports progress."""
+
+    def __init__(self, steps: int, eval_every: int, progress: ProgressFn | None) -> None:
+        self.steps = steps
+        self.eval_every = eval_every
+        self.progress = progress
+        self.chunk = max(1, steps // 100)
+        self.count = 0
+        self.reported = 0
+        self.eval_time = 0.0
+        self.t0 = time.perf_counter()
+        self.on_eval: Callable[[int], None] | None = None
+
+    def start(self) -> None:
+        self.t0 = time.perf_counter()
+        self.eval_time = 0.0
+
+    def train_time(self) -> float:
+        """Seconds since :meth:`start`, less the time spent in evaluations."""
+        return time.perf_counter() - self.t0 - self.eval_time
+
+    def tick(self) -> None:
+        self.count += 1
+        if self.progress is not None and self.count - self.reported >= self.chunk:
+            self.progress(self.count - self.reported)
+            self.reported = self.count
+        if self.count < self.steps and self.count % self.eval_every == 0 and self.on_eval:
+            self.on_eval(self.count)
+
+    def flush(self) -> None:
+        if self.progress is not None and self.count > self.reported:
+            self.progress(self.count - self.reported)
+            self.reported = self.count
+
+
+class _CountSteps(gym.Wrapper):
+    """Ticks the run's clock on every env step (the budget and evaluation schedule)."""
+
+    def __init__(self, env: gym.Env, clock: _Clock) -> None:
+        super().__init__(env)
+        self._clock = clock
+
+    def step(self, action: Any) -> Any:
+        out = self.env.step(action)
+        self._clock.tick()
+        return out
+
+
+def env_kwargs_for(spec: RunSpec) -> dict[str, Any]:
+    """The ``gym.make`` kwargs of a run's training and evaluation envs."""
+    kwargs: dict[str, Any] = {"action_type": get_agent(spec.agent).action_type(spec.env_id)}
+    if spec.scenario is not None:
+        kwargs["scenario"] = spec.scenario
+    return kwargs
+
+
+def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str, Any]:
+    entry = get_agent(spec.agent)
+    kwargs = env_kwargs_for(spec)
+    random.seed(spec.seed)
+    np.random.seed(spec.seed % 2**32)
+    clock = _Clock(spec.steps, spec.eval_every, progress)
+
+    def make_train_env() -> gym.Env:
+        return _CountSteps(gym.make(spec.env_id, **kwargs), clock)
+
+    eval_env = entry.wrap_eval_env(gym.make(spec.env_id, **kwargs), spec.env_id)
+    goal_directed = is_goal_directed(spec.env_id, eval_env)
+    shortest = default_shortest_path_fn() if goal_directed else None
+    eval_seeds = [spec.eval_seed_base + i for i in range(spec.eval_episodes)]
+    agent = entry.build(make_train_env, spec.seed, spec.env_id, spec.torch_threads)
+
+    def policy(obs: Any) -> Any:
+        action, _ = agent.predict(obs, deterministic=True)
+        return action
+
+    evals: list[dict[str, Any]] = []
+    last_episodes: list[dict[str, Any]] = []
+
+    def do_eval(step: int) -> None:
+        nonlocal last_episodes
+        t = time.perf_counter()
+        wall = clock.train_time()
+        metrics, last_episodes = evaluate(eval_env, policy, eval_seeds, goal_directed, shortest)
+        evals.append({"env_steps": int(step), "wall_time_s": wall, **metrics})
+        clock.eval_time += time.perf_counter() - t
+
+    clock.on_eval = do_eval
+    clock.start()
+    do_eval(0)
+    entry.learn(agent, spec.steps)
+    train_time = clock.train_time()
+    clock.flush()
+    if evals[-1]["env_steps"] != clock.count or clock.count == 0:
+        do_eval(clock.count)
+    eval_env.close()
+    info = dict(getattr(agent, "facl_nav_info", {}) or {})
+    if "torch_threads" not in info:
+        try:
+            import sys
+
+            if "torch" in sys.modules:
+                info["torch_threads"] = int(sys.modules["torch"].get_num_threads())
+        except Exception:  # pragma: no cover - informational only
+            pass
+    return {
+        "env_steps": clock.count,
+        "budget_exact": clock.count == spec.steps,
+        "train_wall_time_s": train_time,
+        "eval_wall_time_s": clock.eval_time,
+        "goal_directed": goal_directed,
+        "env_kwargs": kwargs,
+        "eval_seeds": eval_seeds,
+        "evals": evals,
+        "final": evals[-1],
+        "final_episodes": last_episodes,
+        "agent_info": info,
+    }
+
+
+def execute_run(spec: RunSpec | dict[str, Any], progress: ProgressFn | None = None) -> dict:
+    """Run one spec; returns its record. Exceptions become ``status="error"`` records.
+
+    ``progress(n)`` is called with the number of env steps taken since its last call.
+    KeyboardInterrupt and SystemExit are not caught: an interrupted run has no record.
+    """
+    if isinstance(spec, dict):
+        spec = RunSpec.from_dict(spec)
+    started = time.time()
+    record: dict[str, Any] = {
+        "run_id": spec.run_id,
+        "spec": spec.to_dict(),
+        "identity": spec.identity(),
+        "status": "error",
+        "started_at": started,
+        "hardware": hardware_info(),
+        "pid": os.getpid(),
+    }
+    try:
+        record.update(_train_and_evaluate(spec, progress))
+        record["status"] = "ok"
+        record["error"] = None
+    except Exception as exc:
+        record["error"] = {
+            "type": type(exc).__name__,
+            "message": str(exc),
+            "traceback": traceback.format_exc(),
+        }
+    record["finished_at"] = time.time()
+    record["duration_s"] = record["finished_at"] - started
+    return record

@@ -1,0 +1,244 @@
+"""The Gymnasium env of the paper's behaviours on a simulated P2-DX.
+
+One class serves the three env ids; the behaviour is chosen by the ``task`` kwarg.
+
+## Description
+A Pioneer P2-DX with its 8 front sonars drives in a 2D pymunk world of walls and convex or
+concave obstacles, towards a goal (goal seeking, fusion) or just safely (avoidance). Each
+step lasts one control period (0.1 s).
+
+## Observation space (float32 Box, true bounds)
+- goal_seeking: ``[theta_Rb (rad, +left, [-pi, pi]), rho_b (m, [0, 28.3])]``
+- obstacle_avoidance: the 4 sonar groups (m, [0.1, 5]) in the paper's order
+  ``[min(d90,d50), min(d30,d10), min(g10,g30), min(g90,g50)]``
+- fused: the 4 groups, then theta_Rb, then rho_b.
+``include_raw_sonar=True`` appends the 8 raw sonar ranges (m), ring index 0..7.
+
+## Action space
+- ``action_type="continuous"`` (default): Box(-1, 1). Component 0 is the rotation,
+  scaled to [-20, 20] deg/s; for goal seeking component 1 is the translation, [-1, 1] ->
+  [0, 350] mm/s. Values outside [-1, 1] are clipped; NaN or a wrong shape raise ValueError.
+- ``action_type="discrete"``: goal seeking ``index = 3 * i_rot + i_trans`` over rotations
+  [-20, -10, -5, 0, 5, 10, 20] deg/s and translations [0, 150, 350] mm/s (21 actions);
+  avoidance and fusion: an index into rotations [-20, -10, 0, 10, 20] deg/s (5 actions).
+In avoidance and fusion the translation follows the frontal-distance law
+(:func:`facl_nav.envs.tasks.frontal_speed`): 0 at 0.25 m, 350 mm/s from 1 m.
+
+## Rewards
+The paper's, per behaviour (:mod:`facl_nav.envs.tasks`); ``info["reward_terms"]`` has the
+parts (``goal``, ``avoidance``); the fusion's reward is 0.7 avoidance + 0.3 goal.
+
+## Episode end
+Terminated on a collision (touching a wall or obstacle) or, for goal seeking and fusion, on
+reaching the goal (within ``goal_radius``, ``is_success=True``). Truncated by the registered
+time limit (600 steps for goal seeking, 1000 for the others). For avoidance ``is_success``
+means "no collision so far".
+
+## Scenarios
+``scenario`` is a name (see :data:`facl_nav.envs.scenarios.SCENARIOS`), a plain dict (see
+:mod:`facl_nav.envs.scenarios`) or ``"random"`` (a new seeded random cluttered map at each
+reset, options in ``map_options``). ``randomize=True`` draws a new start and goal in free
+space at each reset. Defaults: goal seeking ``open_field`` with ``randomize=True``; avoidance
+and fusion ``random``. ``reset(options={"scenario": ..., "start": [x, y, theta],
+"goal": [x, y]})`` overrides these for one episode.
+
+## info (at reset and every step)
+``pose`` (x m, y m, theta rad), ``sonar`` (8 ranges, m), ``command`` (rotation deg/s,
+translation mm/s), ``collision``, ``is_success``, ``distance_to_goal`` (m), ``reward_terms``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from facl_nav.envs.pioneer import CONTROL_PERIOD, SONAR_RAYS_PER_BEAM
+from facl_nav.envs.scenarios import (
+    Scenario,
+    ScenarioError,
+    get_scenario,
+    random_cluttered,
+    sample_start_goal,
+)
+from facl_nav.envs.tasks import GOAL_RADIUS, Command, Reading, make_task
+from facl_nav.envs.world import World
+
+_DEFAULT_SCENARIO = {"goal_seeking": "open_field", "obstacle_avoidance": "random", "fused": "random"}
+_RESET_OPTIONS = ("scenario", "start", "goal")
+#: Smallest start-goal distance (m) of randomised episodes.
+MIN_START_GOAL_DISTANCE = 1.5
+
+
+class NavEnv(gym.Env):
+    """P2-DX navigation env; see the module docstring for spaces, rewards and options."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": int(1 / CONTROL_PERIOD)}
+
+    def __init__(
+        self,
+        task: str = "fused",
+        action_type: str = "continuous",
+        scenario: str | Mapping[str, Any] | Scenario | None = None,
+        randomize: bool | None = None,
+        map_options: Mapping[str, Any] | None = None,
+        include_raw_sonar: bool = False,
+        goal_radius: float = GOAL_RADIUS,
+        rays_per_beam: int = SONAR_RAYS_PER_BEAM,
+        sonar_noise_std: float = 0.0,
+        sonar_dropout: float = 0.0,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None,"
+                f" got {render_mode!r}"
+            )
+        self.task = make_task(
+            task,
+            action_type=action_type,
+            include_raw_sonar=include_raw_sonar,
+            goal_radius=goal_radius,
+        )
+        self.observation_space = self.task.observation_space
+        self.action_space = self.task.action_space
+        self.render_mode = render_mode
+        spec = _DEFAULT_SCENARIO[self.task.name] if scenario is None else scenario
+        self._random_maps = isinstance(spec, str) and spec == "random"
+        self._fixed_scenario = None if self._random_maps else get_scenario(spec)
+        self.map_options = dict(map_options or {})
+        if self._random_maps:
+            random_cluttered(np.random.default_rng(0), **self.map_options)  # check options now
+        self.randomize = (self.task.name == "goal_seeking") if randomize is None else randomize
+        self._world_kwargs = {
+            "rays_per_beam": rays_per_beam,
+            "sonar_noise_std": sonar_noise_std,
+            "sonar_dropout": sonar_dropout,
+        }
+        self.world: World | None = None
+        self.scenario: Scenario | None = None
+        self.goal: np.ndarray | None = None
+        self.path: list[tuple[float, float]] = []
+        self._reading: Reading | None = None
+        self._renderer = None
+
+    # --- episode ----------------------------------------------------------------------
+    def _episode_scenario(self, options: Mapping[str, Any]) -> Scenario:
+        if "scenario" in options:
+            spec = options["scenario"]
+            if isinstance(spec, str) and spec == "random":
+                scenario = random_cluttered(self.np_random, **self.map_options)
+            else:
+                scenario = get_scenario(spec)
+        elif self._random_maps:
+            scenario = random_cluttered(self.np_random, **self.map_options)
+        else:
+            scenario = self._fixed_scenario
+            if self.randomize:
+                drawn = sample_start_goal(scenario, self.np_random, MIN_START_GOAL_DISTANCE)
+                if drawn is None:
+                    raise ScenarioError(f"no free start and goal in scenario {scenario.name!r}")
+                scenario = scenario.with_start_goal(*drawn)
+        if "start" in options or "goal" in options:
+            scenario = scenario.with_start_goal(
+                options.get("start", scenario.start), options.get("goal", scenario.goal)
+            )
+        if scenario.start is None or (scenario.goal is None and self.task.uses_goal):
+            drawn = sample_start_goal(scenario, self.np_random, MIN_START_GOAL_DISTANCE)
+            if drawn is None:
+                raise ScenarioError(f"no free start and goal in scenario {scenario.name!r}")
+            scenario = scenario.with_start_goal(
+                scenario.start or drawn[0], scenario.goal or drawn[1]
+            )
+        return scenario
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - set(_RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: {_RESET_OPTIONS}")
+        scenario = self._episode_scenario(options)
+        if self.world is None or not _same_map(self.world.scenario, scenario):
+            self.world = World(scenario, **self._world_kwargs)
+        self.scenario = scenario
+        self.world.scenario = scenario
+        self.world.set_pose(*scenario.start)
+        self.goal = None if scenario.goal is None else np.asarray(scenario.goal, dtype=np.float64)
+        self._reading = self.world.reading(self.np_random)
+        obs = self.task.reset(self._reading, self.goal)
+        self.path = [(scenario.start[0], scenario.start[1])]
+        self._command = Command(0.0, 0.0)
+        info = self._info(self._reading, self._command, False, {})
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        command = self.task.decode_action(action)
+        self.world.step(
+            command.trans_mm_s / 1000.0, np.deg2rad(command.rot_deg_s), CONTROL_PERIOD
+        )
+        reading = self.world.reading(self.np_random)
+        result = self.task.step(reading, command)
+        self._reading, self._command = reading, command
+        self.path.append((reading.pose[0], reading.pose[1]))
+        info = self._info(reading, command, result.is_success, result.reward_terms)
+        if self.render_mode == "human":
+            self.render()
+        return result.observation, result.reward, result.terminated, False, info
+
+    def _info(
+        self, reading: Reading, command: Command, success: bool, terms: dict[str, float]
+    ) -> dict[str, Any]:
+        return {
+            "pose": reading.pose,
+            "sonar": reading.sonar,
+            "command": (command.rot_deg_s, command.trans_mm_s),
+            "collision": reading.collision,
+            "is_success": success if self.task.uses_goal else not reading.collision,
+            "distance_to_goal": (
+                self.task.distance_to_goal(reading) if self.goal is not None else float("nan")
+            ),
+            "reward_terms": terms,
+        }
+
+    # --- rendering --------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to make")
+            return None
+        if self.world is None:
+            raise RuntimeError("call reset() before render()")
+        from facl_nav.envs.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
+        return self._renderer.draw(self)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+
+def _same_map(a: Scenario, b: Scenario) -> bool:
+    """Do two scenarios share bounds and obstacles (so the world can be reused)?"""
+    return a.bounds == b.bounds and (
+        a.obstacles is b.obstacles
+        or (
+            len(a.obstacles) == len(b.obstacles)
+            and all(np.array_equal(p, q) for p, q in zip(a.obstacles, b.obstacles))
+        )
+    )

@@ -1,0 +1,177 @@
+"""The simulated body: a pymunk space with static walls and obstacles and a dynamic P2-DX.
+
+The robot is a dynamic circle of :data:`~facl_nav.envs.pioneer.RADIUS` driven by
+differential-drive velocity commands: before each physics substep its velocity is set to the
+commanded forward speed along its heading and its angular velocity to the commanded turn
+rate; the contact solver keeps it out of walls. Sonars are cast from their mounts on the
+map's own segment array (:mod:`facl_nav.envs.geometry`), a cone of rays per transducer.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pymunk
+
+from facl_nav.envs import geometry
+from facl_nav.envs.pioneer import (
+    MASS,
+    RADIUS,
+    SONAR_BEAM_WIDTH,
+    SONAR_MAX_RANGE,
+    SONAR_MIN_RANGE,
+    SONAR_MOUNTS,
+    SONAR_RAYS_PER_BEAM,
+)
+from facl_nav.envs.scenarios import Scenario
+from facl_nav.envs.tasks import Reading
+
+#: A robot closer than this to a wall (m, beyond its radius) is touching it: a collision.
+CONTACT_TOLERANCE = 0.005
+#: Physics substeps per control period.
+SUBSTEPS = 1
+#: Force (N) and torque (N m) limits of the drive: enough to follow any command in free
+#: space within a substep, too little to push the robot into a wall.
+DRIVE_MAX_FORCE = 300.0
+DRIVE_MAX_TORQUE = 600.0
+
+
+class World:
+    """A scenario's map with one simulated P2-DX in it.
+
+    Args:
+        scenario: the validated map.
+        rays_per_beam: rays cast across each 30 degree sonar beam (1 = the axis only).
+        sonar_noise_std: standard deviation (m) of Gaussian range noise (0 = none).
+        sonar_dropout: probability that a sonar returns no echo (reads the max range).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        rays_per_beam: int = SONAR_RAYS_PER_BEAM,
+        sonar_noise_std: float = 0.0,
+        sonar_dropout: float = 0.0,
+    ) -> None:
+        if int(rays_per_beam) < 1:
+            raise ValueError(f"rays_per_beam must be >= 1, got {rays_per_beam}")
+        if sonar_noise_std < 0:
+            raise ValueError(f"sonar_noise_std must be >= 0 m, got {sonar_noise_std}")
+        if not 0.0 <= sonar_dropout <= 1.0:
+            raise ValueError(f"sonar_dropout must be in [0, 1], got {sonar_dropout}")
+        self.scenario = scenario
+        self.segments = scenario.segments
+        self.sonar_noise_std = float(sonar_noise_std)
+        self.sonar_dropout = float(sonar_dropout)
+        n = int(rays_per_beam)
+        half = SONAR_BEAM_WIDTH / 2
+        self.ray_offsets = np.linspace(-half, half, n) if n > 1 else np.zeros(1)
+        self._build_space()
+
+    def _build_space(self) -> None:
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        space.collision_slop = 0.001
+        for x0, y0, x1, y1 in self.segments:
+            wall = pymunk.Segment(space.static_body, (x0, y0), (x1, y1), 0.0)
+            wall.friction = 0.0
+            wall.elasticity = 0.0
+            space.add(wall)
+        body = pymunk.Body(MASS, pymunk.moment_for_circle(MASS, 0.0, RADIUS))
+        shape = pymunk.Circle(body, RADIUS)
+        shape.friction = 0.0
+        shape.elasticity = 0.0
+        # The wheels: a kinematic body carries the commanded velocities and two
+        # velocity-only joints drag the robot after it with bounded force, so the contact
+        # solver, not the drive, decides what happens at a wall.
+        drive = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        pivot = pymunk.PivotJoint(drive, body, (0.0, 0.0), (0.0, 0.0))
+        pivot.max_bias, pivot.max_force = 0.0, DRIVE_MAX_FORCE
+        gear = pymunk.GearJoint(drive, body, 0.0, 1.0)
+        gear.max_bias, gear.max_force = 0.0, DRIVE_MAX_TORQUE
+        space.add(body, shape, drive, pivot, gear)
+        self.space, self.body, self.drive = space, body, drive
+
+    # pymunk objects are rebuilt on unpickling; the body's full state is carried over.
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["space"], state["body"], state["drive"]
+        b = self.body
+        state["_body_state"] = (
+            tuple(b.position), b.angle, tuple(b.velocity), b.angular_velocity
+        )
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        body_state = state.pop("_body_state")
+        self.__dict__.update(state)
+        self._build_space()
+        pos, angle, vel, ang_vel = body_state
+        self.body.position, self.body.angle = pos, angle
+        self.body.velocity, self.body.angular_velocity = vel, ang_vel
+        self.space.reindex_shapes_for_body(self.body)
+
+    def set_pose(self, x: float, y: float, theta: float) -> None:
+        """Place the robot at rest at (x, y) (m) with heading theta (rad)."""
+        self.body.position = (float(x), float(y))
+        self.body.angle = float(theta)
+        self.body.velocity = (0.0, 0.0)
+        self.body.angular_velocity = 0.0
+        self.space.reindex_shapes_for_body(self.body)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """x (m), y (m), theta (rad, wrapped to (-pi, pi])."""
+        b = self.body
+        x, y = b.position
+        return np.array([x, y, np.arctan2(np.sin(b.angle), np.cos(b.angle))])
+
+    def step(self, v: float, w: float, dt: float) -> None:
+        """Drive at forward speed v (m/s) and turn rate w (rad/s, + CCW) for dt seconds."""
+        body, drive = self.body, self.drive
+        h = dt / SUBSTEPS
+        for _ in range(SUBSTEPS):
+            a = body.angle
+            drive.velocity = (v * np.cos(a), v * np.sin(a))
+            drive.angular_velocity = w
+            self.space.step(h)
+
+    def clearance(self) -> float:
+        """Gap (m) between the robot's circle and the nearest wall or obstacle edge."""
+        x, y = self.body.position
+        return float(geometry.point_segments_distance(x, y, self.segments)) - RADIUS
+
+    def in_collision(self) -> bool:
+        """Is the robot touching a wall or an obstacle?"""
+        return self.clearance() <= CONTACT_TOLERANCE
+
+    def read_sonar(self, rng: np.random.Generator | None = None) -> np.ndarray:
+        """The 8 sonar ranges (m), ring index 0..7, in [0.1, 5].
+
+        Noise and dropouts are drawn from ``rng`` (required when either is enabled).
+        """
+        x, y = self.body.position
+        ranges = geometry.sonar_ranges(
+            x,
+            y,
+            self.body.angle,
+            SONAR_MOUNTS,
+            self.ray_offsets,
+            self.segments,
+            SONAR_MIN_RANGE,
+            SONAR_MAX_RANGE,
+        )
+        if self.sonar_noise_std > 0 or self.sonar_dropout > 0:
+            if rng is None:
+                raise ValueError("sonar noise or dropout needs a random generator")
+            if self.sonar_noise_std > 0:
+                ranges = ranges + rng.normal(0.0, self.sonar_noise_std, size=ranges.shape)
+            if self.sonar_dropout > 0:
+                ranges[rng.random(ranges.shape) < self.sonar_dropout] = SONAR_MAX_RANGE
+            ranges = np.clip(ranges, SONAR_MIN_RANGE, SONAR_MAX_RANGE)
+        return ranges
+
+    def reading(self, rng: np.random.Generator | None = None) -> Reading:
+        """Sonar, pose and collision flag, as the task consumes them."""
+        return Reading(self.read_sonar(rng), self.pose, self.in_collision())
