@@ -80,9 +80,7 @@ def _drain(q: Any, on_progress: ProgressFn) -> None:
     while True:
         try:
             n = q.get_nowait()
-        except queue_mod.Empty:
-            return
-        except Exception:  # a Ray queue raises its own Empty
+        except queue_mod.Empty:  # ray.util.queue.Empty is a subclass
             return
         on_progress(int(n))
 

@@ -70,6 +70,25 @@ def sonar_ranges(
 
 
 @njit(cache=True)
+def sense(
+    x: float,
+    y: float,
+    theta: float,
+    mounts: np.ndarray,
+    ray_offsets: np.ndarray,
+    segs: np.ndarray,
+    min_range: float,
+    max_range: float,
+) -> tuple[np.ndarray, float]:
+    """The sonar ranges (m) of :func:`sonar_ranges` and the distance (m) from the robot
+    centre to the nearest segment, in one call."""
+    return (
+        sonar_ranges(x, y, theta, mounts, ray_offsets, segs, min_range, max_range),
+        point_segments_distance(x, y, segs),
+    )
+
+
+@njit(cache=True)
 def point_segments_distance(px: float, py: float, segs: np.ndarray) -> float:
     """Smallest Euclidean distance (m) from the point to any segment (inf if none)."""
     best = np.inf

@@ -66,7 +66,11 @@ from facl_nav.envs.scenarios import (
 from facl_nav.envs.tasks import GOAL_RADIUS, Command, Reading, make_task
 from facl_nav.envs.world import World
 
-_DEFAULT_SCENARIO = {"goal_seeking": "open_field", "obstacle_avoidance": "random", "fused": "random"}
+_DEFAULT_SCENARIO = {
+    "goal_seeking": "open_field",
+    "obstacle_avoidance": "random",
+    "fused": "random",
+}
 _RESET_OPTIONS = ("scenario", "start", "goal")
 #: Smallest start-goal distance (m) of randomised episodes.
 MIN_START_GOAL_DISTANCE = 1.5
@@ -182,9 +186,7 @@ class NavEnv(gym.Env):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
         command = self.task.decode_action(action)
-        self.world.step(
-            command.trans_mm_s / 1000.0, np.deg2rad(command.rot_deg_s), CONTROL_PERIOD
-        )
+        self.world.step(command.trans_mm_s / 1000.0, np.deg2rad(command.rot_deg_s), CONTROL_PERIOD)
         reading = self.world.reading(self.np_random)
         result = self.task.step(reading, command)
         self._reading, self._command = reading, command

@@ -33,9 +33,7 @@ class Renderer:
         try:
             import pygame
         except ImportError as exc:  # pragma: no cover - depends on the install
-            raise ImportError(
-                "rendering needs pygame: pip install 'facl-nav[render]'"
-            ) from exc
+            raise ImportError("rendering needs pygame: pip install 'facl-nav[render]'") from exc
         self.pygame = pygame
         self.mode, self.fps = mode, fps
         self.window = None

@@ -19,6 +19,7 @@ fusion (4.3): 0.7 * avoidance + 0.3 * goal seeking.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -93,26 +94,29 @@ class StepResult:
 
 def wrap_angle(a: float) -> float:
     """The angle wrapped to (-pi, pi] (rad)."""
-    w = (a + np.pi) % (2 * np.pi) - np.pi
-    return float(np.pi if w == -np.pi else w)
+    w = (a + math.pi) % (2 * math.pi) - math.pi
+    return math.pi if w == -math.pi else w
 
 
-def sonar_groups(sonar: np.ndarray) -> np.ndarray:
+def sonar_groups(sonar: np.ndarray | list[float]) -> list[float]:
     """The four avoidance inputs (m): min(d90,d50), min(d30,d10), min(g10,g30), min(g90,g50)."""
-    return np.array([min(sonar[a], sonar[b]) for a, b in SONAR_GROUPS], dtype=np.float64)
+    s = sonar.tolist() if isinstance(sonar, np.ndarray) else sonar
+    return [min(s[a], s[b]) for a, b in SONAR_GROUPS]
 
 
-def goal_polar(pose: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
+def goal_polar(
+    pose: np.ndarray | list[float], goal: np.ndarray | list[float]
+) -> tuple[float, float]:
     """theta_Rb (rad, + when the goal is on the left) and rho_b (m) of the goal."""
-    dx, dy = goal[0] - pose[0], goal[1] - pose[1]
-    return wrap_angle(np.arctan2(dy, dx) - pose[2]), float(np.hypot(dx, dy))
+    dx, dy = float(goal[0] - pose[0]), float(goal[1] - pose[1])
+    return wrap_angle(math.atan2(dy, dx) - pose[2]), math.hypot(dx, dy)
 
 
-def frontal_speed(groups: np.ndarray) -> float:
+def frontal_speed(groups: list[float] | np.ndarray) -> float:
     """The avoidance translation law (mm/s), a ramp on the frontal distance (figure 5)."""
     front = min(groups[1], groups[2])
     span = FRONTAL_FULL_SPEED_DISTANCE - FRONTAL_STOP_DISTANCE
-    return MAX_TRANSLATION_MM_S * float(np.clip((front - FRONTAL_STOP_DISTANCE) / span, 0.0, 1.0))
+    return MAX_TRANSLATION_MM_S * min(1.0, max(0.0, (front - FRONTAL_STOP_DISTANCE) / span))
 
 
 def goal_reward(theta: float, theta_dot: float, trans_mm_s: float, close: bool) -> float:
@@ -169,9 +173,12 @@ class Task:
         self.close_radius = float(goal_radius if close_radius is None else close_radius)
         self.observation_space = self._observation_space()
         self.action_space = self._action_space()
-        self._goal = np.zeros(2)
+        self._goal = (0.0, 0.0)
         self._theta = 0.0
-        self._groups = np.full(4, SONAR_MAX_RANGE)
+        self._groups = [SONAR_MAX_RANGE] * 4
+        self._obs_low = self.observation_space.low.astype(np.float64).tolist()
+        self._obs_high = self.observation_space.high.astype(np.float64).tolist()
+        self._n_box = self.action_space.shape[0] if self.action_type == "continuous" else 0
 
     # --- spaces ---------------------------------------------------------------------
     @property
@@ -252,21 +259,25 @@ class Task:
                 )
             rot, trans = self.discrete_command(index)
         else:
-            arr = np.asarray(action, dtype=np.float64)
-            shape = self.action_space.shape
-            if arr.shape != shape and arr.size == shape[0]:
-                arr = arr.reshape(shape)
-            if arr.shape != shape:
-                raise ValueError(f"a continuous action must have shape {shape}, got {arr.shape}")
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"the action has a NaN or infinite entry: {arr.tolist()}")
-            arr = np.clip(arr, -1.0, 1.0)
-            rot = float(arr[0]) * max(self.rotations_deg_s)
-            trans = (
-                float(arr[1] + 1.0) * 0.5 * max(self.translations_mm_s)
-                if self.translations_mm_s
-                else None
-            )
+            arr = np.asarray(action)
+            if arr.shape != (self._n_box,):
+                if arr.size == self._n_box and arr.ndim <= 2:
+                    arr = arr.reshape(self._n_box)
+                else:
+                    raise ValueError(
+                        f"a continuous action must have shape ({self._n_box},), got {arr.shape}"
+                    )
+            values = arr.tolist()
+            for v in values:
+                if not isinstance(v, (float, int)) or not math.isfinite(v):
+                    raise ValueError(f"the action must be finite numbers, got {values}")
+            a0 = min(1.0, max(-1.0, values[0]))
+            rot = a0 * self.rotations_deg_s[-1]
+            if self._n_box == 2:
+                a1 = min(1.0, max(-1.0, values[1]))
+                trans = (a1 + 1.0) * 0.5 * self.translations_mm_s[-1]
+            else:
+                trans = None
         if trans is None:
             trans = frontal_speed(self._groups)
         return Command(float(rot), float(trans))
@@ -281,10 +292,11 @@ class Task:
     # --- transitions -----------------------------------------------------------------
     def reset(self, reading: Reading, goal: np.ndarray | None) -> np.ndarray:
         """Start an episode at this reading with this goal (m); returns the observation."""
-        self._goal = np.zeros(2) if goal is None else np.asarray(goal, dtype=np.float64)
-        self._theta, _ = goal_polar(reading.pose, self._goal)
-        self._groups = sonar_groups(reading.sonar)
-        return self._observation(reading)
+        self._goal = (0.0, 0.0) if goal is None else (float(goal[0]), float(goal[1]))
+        self._theta, rho = goal_polar(reading.pose, self._goal)
+        sonar = reading.sonar.tolist()
+        self._groups = sonar_groups(sonar)
+        return self._observation(sonar, self._theta, rho)
 
     def distance_to_goal(self, reading: Reading) -> float:
         """Distance (m) from the robot to the goal."""
@@ -292,7 +304,8 @@ class Task:
 
     def step(self, reading: Reading, command: Command) -> StepResult:
         """Judge the transition that ended in ``reading`` under ``command``."""
-        theta, rho = goal_polar(reading.pose, self._goal)
+        pose = reading.pose.tolist()
+        theta, rho = goal_polar(pose, self._goal)
         theta_dot = wrap_angle(theta - self._theta) / CONTROL_PERIOD
         terms = self._reward_terms(theta, theta_dot, rho, command)
         reward = self._combine(terms)
@@ -300,8 +313,10 @@ class Task:
         success = reached if self.uses_goal else not reading.collision
         terminated = bool(reading.collision or reached)
         self._theta = theta
-        self._groups = sonar_groups(reading.sonar)
-        return StepResult(self._observation(reading), reward, terminated, bool(success), terms)
+        sonar = reading.sonar.tolist()
+        self._groups = sonar_groups(sonar)
+        obs = self._observation(sonar, theta, rho)
+        return StepResult(obs, reward, terminated, bool(success), terms)
 
     def _reward_terms(
         self, theta: float, theta_dot: float, rho: float, command: Command
@@ -317,17 +332,19 @@ class Task:
     def _combine(self, terms: dict[str, float]) -> float:
         return float(sum(terms.values()))
 
-    def _observation(self, reading: Reading) -> np.ndarray:
-        parts = []
+    def _observation(self, sonar: list[float], theta: float, rho: float) -> np.ndarray:
+        """The observation from the readings (sonar in m) and the goal's theta_Rb, rho_b."""
+        values: list[float] = []
         if self.uses_sonar:
-            parts.append(sonar_groups(reading.sonar))
+            values += self._groups
         if self.uses_goal:
-            theta, rho = goal_polar(reading.pose, self._goal)
-            parts.append([theta, min(rho, MAX_GOAL_DISTANCE)])
+            values += (theta, rho)
         if self.include_raw_sonar:
-            parts.append(reading.sonar)
-        obs = np.concatenate(parts).astype(np.float32)
-        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+            values += sonar
+        lo, hi = self._obs_low, self._obs_high
+        return np.array(
+            [min(top, max(bottom, v)) for v, bottom, top in zip(values, lo, hi)], dtype=np.float32
+        )
 
 
 class GoalSeeking(Task):

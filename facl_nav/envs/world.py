@@ -9,6 +9,7 @@ map's own segment array (:mod:`facl_nav.envs.geometry`), a cone of rays per tran
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -98,9 +99,7 @@ class World:
         state = self.__dict__.copy()
         del state["space"], state["body"], state["drive"]
         b = self.body
-        state["_body_state"] = (
-            tuple(b.position), b.angle, tuple(b.velocity), b.angular_velocity
-        )
+        state["_body_state"] = (tuple(b.position), b.angle, tuple(b.velocity), b.angular_velocity)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -125,7 +124,8 @@ class World:
         """x (m), y (m), theta (rad, wrapped to (-pi, pi])."""
         b = self.body
         x, y = b.position
-        return np.array([x, y, np.arctan2(np.sin(b.angle), np.cos(b.angle))])
+        a = b.angle
+        return np.array([x, y, math.atan2(math.sin(a), math.cos(a))])
 
     def step(self, v: float, w: float, dt: float) -> None:
         """Drive at forward speed v (m/s) and turn rate w (rad/s, + CCW) for dt seconds."""
@@ -133,7 +133,7 @@ class World:
         h = dt / SUBSTEPS
         for _ in range(SUBSTEPS):
             a = body.angle
-            drive.velocity = (v * np.cos(a), v * np.sin(a))
+            drive.velocity = (v * math.cos(a), v * math.sin(a))
             drive.angular_velocity = w
             self.space.step(h)
 
@@ -163,15 +163,29 @@ class World:
             SONAR_MAX_RANGE,
         )
         if self.sonar_noise_std > 0 or self.sonar_dropout > 0:
-            if rng is None:
-                raise ValueError("sonar noise or dropout needs a random generator")
-            if self.sonar_noise_std > 0:
-                ranges = ranges + rng.normal(0.0, self.sonar_noise_std, size=ranges.shape)
-            if self.sonar_dropout > 0:
-                ranges[rng.random(ranges.shape) < self.sonar_dropout] = SONAR_MAX_RANGE
-            ranges = np.clip(ranges, SONAR_MIN_RANGE, SONAR_MAX_RANGE)
+            ranges = self._corrupt(ranges, rng)
         return ranges
 
+    def _corrupt(self, ranges: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+        """Add the configured Gaussian noise and dropouts, drawn from ``rng``."""
+        if rng is None:
+            raise ValueError("sonar noise or dropout needs a random generator")
+        if self.sonar_noise_std > 0:
+            ranges = ranges + rng.normal(0.0, self.sonar_noise_std, size=ranges.shape)
+        if self.sonar_dropout > 0:
+            ranges[rng.random(ranges.shape) < self.sonar_dropout] = SONAR_MAX_RANGE
+        return np.clip(ranges, SONAR_MIN_RANGE, SONAR_MAX_RANGE)
+
     def reading(self, rng: np.random.Generator | None = None) -> Reading:
-        """Sonar, pose and collision flag, as the task consumes them."""
-        return Reading(self.read_sonar(rng), self.pose, self.in_collision())
+        """Sonar, pose and collision flag, as the task consumes them (one kernel call)."""
+        b = self.body
+        x, y = b.position
+        a = b.angle
+        ranges, gap = geometry.sense(
+            x, y, a, SONAR_MOUNTS, self.ray_offsets, self.segments,
+            SONAR_MIN_RANGE, SONAR_MAX_RANGE,
+        )  # fmt: skip
+        if self.sonar_noise_std > 0 or self.sonar_dropout > 0:
+            ranges = self._corrupt(ranges, rng)
+        pose = np.array([x, y, math.atan2(math.sin(a), math.cos(a))])
+        return Reading(ranges, pose, gap - RADIUS <= CONTACT_TOLERANCE)

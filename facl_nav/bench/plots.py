@@ -1,0 +1,175 @@
+"""PNG plots of a benchmark summary (matplotlib, Agg backend, small files).
+
+* ``curves_steps.png``: IQM across seeds with its 95 % interval band against env steps,
+  one column per env, one row per metric of :data:`~facl_nav.bench.report.CURVE_METRICS`.
+* ``curves_walltime.png``: the same against training wall time (s, median over seeds).
+* ``final.png``: the final IQM and interval of each agent, per env and metric.
+* ``poi.png``: the probability that the reference agent improves on each baseline.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from facl_nav.bench.report import CURVE_METRICS, LABELS, POI_METRICS  # noqa: E402
+
+#: Resolution of the saved figures (dots per inch); keeps each PNG small.
+DPI = 72
+
+
+def _short(env_id: str) -> str:
+    return env_id.split("/")[-1]
+
+
+def _nan(v: Any) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def _metrics_present(summary: dict[str, Any]) -> list[str]:
+    """Curve metrics defined for at least one env (SPL is not, on avoidance alone)."""
+    out = []
+    for m in CURVE_METRICS:
+        for by_agent in summary["curves"].values():
+            if any(c and any(v is not None for v in c[m]["iqm"]) for c in by_agent.values()):
+                out.append(m)
+                break
+    return out
+
+
+def plot_curves(summary: dict[str, Any], x_key: str, path: Path) -> Path:
+    """Learning curves against ``x_key`` (``"env_steps"`` or ``"wall_time_s"``)."""
+    envs = summary["env_ids"]
+    metrics = _metrics_present(summary) or list(CURVE_METRICS[:1])
+    fig, axes = plt.subplots(
+        len(metrics),
+        len(envs),
+        figsize=(3.6 * len(envs), 2.4 * len(metrics)),
+        squeeze=False,
+        sharex="col",
+    )
+    for j, env_id in enumerate(envs):
+        for i, metric in enumerate(metrics):
+            ax = axes[i][j]
+            for agent, curve in summary["curves"][env_id].items():
+                if not curve:
+                    continue
+                x = curve[x_key]
+                y = [_nan(v) for v in curve[metric]["iqm"]]
+                lo = [_nan(v) for v in curve[metric]["low"]]
+                hi = [_nan(v) for v in curve[metric]["high"]]
+                (line,) = ax.plot(x, y, label=agent, lw=1.5)
+                ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+            if i == 0:
+                ax.set_title(_short(env_id), fontsize=9)
+            if j == 0:
+                ax.set_ylabel(LABELS[metric], fontsize=8)
+            if i == len(metrics) - 1:
+                ax.set_xlabel("env steps" if x_key == "env_steps" else "wall time (s)", fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def plot_final(summary: dict[str, Any], path: Path) -> Path:
+    """Final IQM with 95 % intervals: one panel per env and curve metric, a row per agent."""
+    envs = summary["env_ids"]
+    metrics = _metrics_present(summary) or list(CURVE_METRICS[:1])
+    agents = summary["agents"]
+    fig, axes = plt.subplots(
+        len(metrics),
+        len(envs),
+        figsize=(3.2 * len(envs), 0.35 * len(agents) * len(metrics) + 1.0 * len(metrics)),
+        squeeze=False,
+    )
+    for j, env_id in enumerate(envs):
+        for i, metric in enumerate(metrics):
+            ax = axes[i][j]
+            for k, agent in enumerate(agents):
+                iv = summary["final"][env_id][agent][metric]
+                if iv.get("point") is None:
+                    continue
+                ax.errorbar(
+                    iv["point"],
+                    k,
+                    xerr=[[iv["point"] - iv["low"]], [iv["high"] - iv["point"]]],
+                    fmt="o",
+                    ms=4,
+                    capsize=3,
+                    color=f"C{k}",
+                )
+            ax.set_yticks(range(len(agents)))
+            ax.set_yticklabels(agents if j == 0 else [""] * len(agents), fontsize=8)
+            ax.set_ylim(-0.6, len(agents) - 0.4)
+            ax.set_xlabel(LABELS[metric], fontsize=8)
+            if i == 0:
+                ax.set_title(_short(env_id), fontsize=9)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def plot_poi(summary: dict[str, Any], path: Path) -> Path | None:
+    """Probability of improvement of the reference agent over each baseline, all envs."""
+    poi = summary.get("probability_of_improvement") or {}
+    metrics = [m for m in POI_METRICS if poi.get(m)]
+    if not metrics:
+        return None
+    baselines = list(poi[metrics[0]])
+    fig, axes = plt.subplots(
+        1, len(metrics), figsize=(3.0 * len(metrics), 0.4 * len(baselines) + 1.2), squeeze=False
+    )
+    for i, metric in enumerate(metrics):
+        ax = axes[0][i]
+        for k, base in enumerate(baselines):
+            iv = poi[metric][base]["all"]
+            if iv.get("point") is None:
+                continue
+            ax.errorbar(
+                iv["point"],
+                k,
+                xerr=[[iv["point"] - iv["low"]], [iv["high"] - iv["point"]]],
+                fmt="o",
+                ms=4,
+                capsize=3,
+                color=f"C{k}",
+            )
+        ax.axvline(0.5, color="grey", ls="--", lw=1)
+        ax.set_xlim(0, 1)
+        ax.set_yticks(range(len(baselines)))
+        ax.set_yticklabels(baselines if i == 0 else [""] * len(baselines), fontsize=8)
+        ax.set_ylim(-0.6, len(baselines) - 0.4)
+        ax.set_xlabel(f"P({summary['reference_agent']} > baseline), {LABELS[metric]}", fontsize=8)
+        ax.tick_params(labelsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def write_plots(summary: dict[str, Any], out: Path) -> list[Path]:
+    """Write every plot into ``out``; returns their paths."""
+    out = Path(out)
+    paths = [
+        plot_curves(summary, "env_steps", out / "curves_steps.png"),
+        plot_curves(summary, "wall_time_s", out / "curves_walltime.png"),
+        plot_final(summary, out / "final.png"),
+    ]
+    poi = plot_poi(summary, out / "poi.png")
+    if poi is not None:
+        paths.append(poi)
+    return paths

@@ -1,0 +1,301 @@
+"""Statistics over a sweep's runs: summary.json and report.md.
+
+For each env and agent, across seeds (each seed one run):
+
+* final table: the IQM and 95 % stratified-bootstrap interval of every metric at the final
+  evaluation (success, collision and timeout rates, mean time to goal, SPL, mean return),
+  plus the env steps and training wall time;
+* learning curves: the same statistic at every evaluation, against env steps and against
+  wall time (the median over seeds of the training time at that evaluation);
+* aggregate over all envs: IQM with intervals stratified by env;
+* probability of improvement of the first agent (FACL by default) over each other agent,
+  per env and averaged over envs, with stratified-bootstrap intervals, on the metrics of
+  :data:`POI_METRICS` (higher is better for each).
+
+Metrics undefined for a run (time to goal when nothing reached the goal, SPL on the
+avoidance task) are left out of its statistic; ``n`` says how many runs were used.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from facl_nav.bench import stats
+from facl_nav.bench.metrics import METRICS
+from facl_nav.bench.runner import RunSpec, hardware_info
+
+#: Metrics of the final table: the evaluation metrics plus cost.
+FINAL_METRICS: dict[str, str] = {**METRICS, "env_steps": "steps", "train_wall_time_s": "s"}
+#: Metrics on which the probability of improvement is computed (higher is better).
+POI_METRICS = ("success_rate", "spl", "mean_return")
+#: Metrics drawn as learning curves.
+CURVE_METRICS = ("success_rate", "spl", "mean_return")
+
+LABELS = {
+    "success_rate": "success",
+    "collision_rate": "collision",
+    "timeout_rate": "timeout",
+    "mean_time_to_goal_s": "time to goal (s)",
+    "spl": "SPL",
+    "mean_return": "return",
+    "env_steps": "env steps",
+    "train_wall_time_s": "wall time (s)",
+}
+
+
+def _value(x: Any) -> float:
+    return float("nan") if x is None else float(x)
+
+
+def _final_value(record: dict[str, Any], metric: str) -> float:
+    if metric in ("env_steps", "train_wall_time_s"):
+        return _value(record.get(metric))
+    return _value(record["final"].get(metric))
+
+
+def _group(
+    specs: Sequence[RunSpec], records: dict[str, dict[str, Any]]
+) -> dict[str, dict[str, list[dict[str, Any]]]]:
+    """env -> agent -> the ok records, in seed order."""
+    out: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    for spec in sorted(specs, key=lambda s: s.seed):
+        env_map = out.setdefault(spec.env_id, {})
+        lst = env_map.setdefault(spec.agent, [])
+        rec = records.get(spec.run_id)
+        if rec is not None and rec.get("status") == "ok":
+            lst.append(rec)
+    return out
+
+
+def _curves(recs: list[dict[str, Any]], reps: int, seed: int) -> dict[str, Any]:
+    if not recs:
+        return {}
+    n_points = min(len(r["evals"]) for r in recs)
+    steps = [int(recs[0]["evals"][i]["env_steps"]) for i in range(n_points)]
+    wall = [float(np.median([r["evals"][i]["wall_time_s"] for r in recs])) for i in range(n_points)]
+    curve: dict[str, Any] = {"env_steps": steps, "wall_time_s": wall}
+    for metric in METRICS:
+        ivs = [
+            stats.stratified_bootstrap_ci(
+                [[_value(r["evals"][i].get(metric)) for r in recs]], reps=reps, seed=seed
+            )
+            for i in range(n_points)
+        ]
+        curve[metric] = {
+            "iqm": [iv.to_dict()["point"] for iv in ivs],
+            "low": [iv.to_dict()["low"] for iv in ivs],
+            "high": [iv.to_dict()["high"] for iv in ivs],
+        }
+    return curve
+
+
+def summarize(
+    specs: Sequence[RunSpec],
+    records: dict[str, dict[str, Any]],
+    reps: int = stats.DEFAULT_REPS,
+    seed: int = 0,
+    reference: str | None = None,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The statistics of a sweep as a JSON-friendly dict (see the module docstring)."""
+    env_ids = list(dict.fromkeys(s.env_id for s in specs))
+    agents = list(dict.fromkeys(s.agent for s in specs))
+    if reference is None:
+        reference = "facl" if "facl" in agents else (agents[0] if agents else None)
+    grouped = _group(specs, records)
+    failed = []
+    missing = []
+    for spec in specs:
+        rec = records.get(spec.run_id)
+        if rec is None:
+            missing.append(spec.run_id)
+        elif rec.get("status") != "ok":
+            err = rec.get("error") or {}
+            failed.append(
+                {
+                    "run_id": spec.run_id,
+                    "env_id": spec.env_id,
+                    "agent": spec.agent,
+                    "seed": spec.seed,
+                    "error_type": err.get("type"),
+                    "error": err.get("message"),
+                }
+            )
+
+    final: dict[str, Any] = {}
+    curves: dict[str, Any] = {}
+    for env_id in env_ids:
+        final[env_id] = {}
+        curves[env_id] = {}
+        for agent in agents:
+            recs = grouped.get(env_id, {}).get(agent, [])
+            final[env_id][agent] = {
+                "n_seeds": len(recs),
+                "seeds": [r["spec"]["seed"] for r in recs],
+                **{
+                    m: stats.stratified_bootstrap_ci(
+                        [[_final_value(r, m) for r in recs]], reps=reps, seed=seed
+                    ).to_dict()
+                    for m in FINAL_METRICS
+                },
+            }
+            curves[env_id][agent] = _curves(recs, reps, seed)
+
+    aggregate: dict[str, Any] = {}
+    for agent in agents:
+        aggregate[agent] = {
+            m: stats.stratified_bootstrap_ci(
+                [
+                    [_final_value(r, m) for r in grouped.get(env_id, {}).get(agent, [])]
+                    for env_id in env_ids
+                ],
+                reps=reps,
+                seed=seed,
+            ).to_dict()
+            for m in METRICS
+        }
+
+    poi: dict[str, Any] = {}
+    if reference is not None:
+        for metric in POI_METRICS:
+            poi[metric] = {}
+            for other in agents:
+                if other == reference:
+                    continue
+                xs = [
+                    [_final_value(r, metric) for r in grouped.get(e, {}).get(reference, [])]
+                    for e in env_ids
+                ]
+                ys = [
+                    [_final_value(r, metric) for r in grouped.get(e, {}).get(other, [])]
+                    for e in env_ids
+                ]
+                poi[metric][other] = {
+                    "per_env": {
+                        e: stats.probability_of_improvement_ci(
+                            [x], [y], reps=reps, seed=seed
+                        ).to_dict()
+                        for e, x, y in zip(env_ids, xs, ys, strict=True)
+                    },
+                    "all": stats.probability_of_improvement_ci(
+                        xs, ys, reps=reps, seed=seed
+                    ).to_dict(),
+                }
+
+    ok = [r for r in records.values() if r.get("status") == "ok"]
+    hardware = ok[0].get("hardware") if ok else hardware_info()
+    torch_threads = sorted(
+        {r["agent_info"]["torch_threads"] for r in ok if "torch_threads" in r.get("agent_info", {})}
+    )
+    return {
+        "created_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "env_ids": env_ids,
+        "agents": agents,
+        "reference_agent": reference,
+        "bootstrap": {"reps": reps, "confidence": stats.DEFAULT_CONFIDENCE, "seed": seed},
+        "hardware": hardware,
+        "torch_threads": torch_threads,
+        "runs": {
+            "total": len(specs),
+            "ok": len(specs) - len(failed) - len(missing),
+            "failed": failed,
+            "missing": missing,
+        },
+        "final": final,
+        "aggregate": aggregate,
+        "probability_of_improvement": poi,
+        "curves": curves,
+        **(extra or {}),
+    }
+
+
+def _fmt(iv: dict[str, Any], metric: str) -> str:
+    if iv.get("point") is None:
+        return "n/a"
+    p, lo, hi = iv["point"], iv["low"], iv["high"]
+    if metric == "env_steps":
+        return f"{p:,.0f}"
+    if metric in ("mean_return", "train_wall_time_s", "mean_time_to_goal_s"):
+        return f"{p:.1f} [{lo:.1f}, {hi:.1f}]"
+    return f"{p:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def render_markdown(summary: dict[str, Any], plots: Sequence[str] = ()) -> str:
+    """report.md: configuration, final tables, aggregate, probability of improvement, plots."""
+    lines = ["# facl-nav benchmark", ""]
+    if summary.get("command"):
+        lines += ["Command:", "", "```", summary["command"], "```", ""]
+    cfg = summary.get("config", {})
+    if cfg:
+        lines += ["| setting | value |", "|---|---|"]
+        lines += [f"| {k} | {v} |" for k, v in cfg.items()]
+        lines.append("")
+    hw = summary.get("hardware") or {}
+    lines.append(
+        f"Hardware: {hw.get('processor', '?')}, {hw.get('cpu_count', '?')} cores; "
+        f"Python {hw.get('python', '?')}, torch {hw.get('torch', 'n/a')}, "
+        f"SB3 {hw.get('stable_baselines3', 'n/a')}; torch threads per run: "
+        f"{summary.get('torch_threads') or 'n/a'}."
+    )
+    runs = summary["runs"]
+    lines += [
+        "",
+        f"Runs: {runs['ok']} finished of {runs['total']}"
+        + (f", {len(runs['failed'])} failed" if runs["failed"] else "")
+        + (f", {len(runs['missing'])} missing" if runs["missing"] else "")
+        + ".",
+        "",
+        "Each cell: IQM across seeds [95 % stratified-bootstrap interval], at the final "
+        "evaluation (deterministic policy, held-out evaluation seeds).",
+        "",
+    ]
+    cols = list(FINAL_METRICS)
+    for env_id, by_agent in summary["final"].items():
+        lines += [f"## {env_id}", ""]
+        lines.append("| agent | seeds | " + " | ".join(LABELS[c] for c in cols) + " |")
+        lines.append("|---|---|" + "---|" * len(cols))
+        for agent, row in by_agent.items():
+            cells = " | ".join(_fmt(row[c], c) for c in cols)
+            lines.append(f"| {agent} | {row['n_seeds']} | {cells} |")
+        lines.append("")
+    if len(summary["env_ids"]) > 1:
+        lines += ["## All envs (IQM stratified by env)", ""]
+        mcols = list(METRICS)
+        lines.append("| agent | " + " | ".join(LABELS[c] for c in mcols) + " |")
+        lines.append("|---|" + "---|" * len(mcols))
+        for agent, row in summary["aggregate"].items():
+            lines.append(f"| {agent} | " + " | ".join(_fmt(row[c], c) for c in mcols) + " |")
+        lines.append("")
+    poi = summary.get("probability_of_improvement") or {}
+    ref = summary.get("reference_agent")
+    if poi and any(poi.values()):
+        lines += [
+            f"## Probability that {ref} improves on each baseline",
+            "",
+            f"P({ref} run > baseline run), ties counted 1/2, at the final evaluation; "
+            "0.5 means no difference. [95 % stratified-bootstrap interval]",
+            "",
+        ]
+        envs = summary["env_ids"]
+        lines.append("| metric | baseline | " + " | ".join(envs) + " | all envs |")
+        lines.append("|---|---|" + "---|" * (len(envs) + 1))
+        for metric, by_base in poi.items():
+            for base, d in by_base.items():
+                cells = [_fmt(d["per_env"][e], "p") for e in envs] + [_fmt(d["all"], "p")]
+                lines.append(f"| {LABELS[metric]} | {base} | " + " | ".join(cells) + " |")
+        lines.append("")
+    if runs["failed"]:
+        lines += ["## Failed runs", ""]
+        for f in runs["failed"]:
+            lines.append(f"- `{f['run_id']}`: {f['error_type']}: {f['error']}")
+        lines.append("")
+    if plots:
+        lines += ["## Plots", ""]
+        for p in plots:
+            lines += [f"![{Path(p).stem}]({Path(p).name})", ""]
+    return "\n".join(lines)

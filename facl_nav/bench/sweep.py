@@ -1,0 +1,191 @@
+"""A sweep: the runs of a benchmark command, their files, resuming, and progress bars.
+
+Layout of an output directory ``DIR``::
+
+    DIR/runs/<run_id>.json   one record per run, written atomically when the run ends
+    DIR/summary.json         statistics over the runs (see :mod:`facl_nav.bench.report`)
+    DIR/report.md            the tables, with the PNG plots embedded
+    DIR/*.png                the plots
+
+Resuming: a run whose record exists with ``status == "ok"`` is skipped; a run with no
+record (never started, or interrupted) or an error record is executed again. The run id
+hashes the whole spec and the agent's hyperparameters, so changing the budget or the table
+makes new runs instead of reusing stale ones.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from facl_nav.bench.backends import BACKENDS, run_local, run_ray
+from facl_nav.bench.runner import RunSpec
+
+
+def plan_runs(
+    env_ids: Sequence[str],
+    agents: Sequence[str],
+    seeds: Iterable[int],
+    steps: int,
+    eval_every: int,
+    eval_episodes: int,
+    scenario: str | None = "random",
+    torch_threads: int = 1,
+) -> list[RunSpec]:
+    """Every (seed, env, agent) run, seed-major so that an early stop leaves balanced data."""
+    return [
+        RunSpec(
+            env_id=env_id,
+            agent=agent,
+            seed=int(seed),
+            steps=steps,
+            eval_every=eval_every,
+            eval_episodes=eval_episodes,
+            scenario=scenario,
+            torch_threads=torch_threads,
+        )
+        for seed in seeds
+        for env_id in env_ids
+        for agent in agents
+    ]
+
+
+def runs_dir(out: Path) -> Path:
+    """``out/runs``."""
+    return Path(out) / "runs"
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON so that ``path`` holds either the old content or the complete new one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=1, allow_nan=False, default=_json_default)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _json_default(value: Any) -> Any:
+    try:
+        import numpy as np
+
+        if isinstance(value, np.generic):
+            return value.item()
+        if isinstance(value, np.ndarray):
+            return value.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def load_record(path: Path) -> dict[str, Any] | None:
+    """A run record, or None if the file is missing or unreadable."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
+
+
+def load_records(out: Path, specs: Sequence[RunSpec]) -> dict[str, dict[str, Any]]:
+    """The records present in ``out/runs`` for these specs, by run id."""
+    found = {}
+    for spec in specs:
+        rec = load_record(runs_dir(out) / f"{spec.run_id}.json")
+        if rec is not None:
+            found[spec.run_id] = rec
+    return found
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did: all records of its specs and which runs it skipped or executed."""
+
+    records: dict[str, dict[str, Any]] = field(default_factory=dict)
+    skipped: list[str] = field(default_factory=list)
+    executed: list[str] = field(default_factory=list)
+
+    @property
+    def failed(self) -> list[str]:
+        """Run ids whose record is an error."""
+        return [rid for rid, rec in self.records.items() if rec.get("status") != "ok"]
+
+
+def run_sweep(
+    specs: Sequence[RunSpec],
+    out: Path,
+    backend: str = "local",
+    workers: int = 1,
+    ray_address: str | None = None,
+    progress: bool = True,
+    result: SweepResult | None = None,
+) -> SweepResult:
+    """Execute the specs that have no finished record in ``out/runs``; write each record.
+
+    ``result`` (optional) is filled in as runs end, so that a caller that catches
+    KeyboardInterrupt still knows what finished. Raises ValueError for a bad backend.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; allowed: {', '.join(BACKENDS)}")
+    out = Path(out)
+    runs_dir(out).mkdir(parents=True, exist_ok=True)
+    result = result if result is not None else SweepResult()
+    existing = load_records(out, specs)
+    todo = []
+    for spec in specs:
+        rec = existing.get(spec.run_id)
+        if rec is not None and rec.get("status") == "ok":
+            result.records[spec.run_id] = rec
+            result.skipped.append(spec.run_id)
+        else:
+            todo.append(spec)
+
+    run_bar = tqdm(total=len(todo), desc="runs", unit="run", disable=not progress, position=0)
+    step_bar = tqdm(
+        total=sum(s.steps for s in todo),
+        desc="env steps",
+        unit="step",
+        unit_scale=True,
+        disable=not progress,
+        position=1,
+    )
+    if result.skipped and progress:
+        tqdm.write(f"skipping {len(result.skipped)} finished run(s) found in {runs_dir(out)}")
+
+    def on_result(spec: RunSpec, record: dict[str, Any]) -> None:
+        write_json_atomic(runs_dir(out) / f"{spec.run_id}.json", record)
+        result.records[spec.run_id] = record
+        result.executed.append(spec.run_id)
+        run_bar.update(1)
+        if record.get("status") != "ok":
+            err = record.get("error") or {}
+            tqdm.write(
+                f"run {spec.run_id} FAILED: {err.get('type', '?')}: {err.get('message', '')}"
+            )
+
+    def on_progress(n: int) -> None:
+        step_bar.update(n)
+
+    try:
+        if backend == "ray":
+            run_ray(todo, workers, on_result, on_progress, address=ray_address)
+        else:
+            run_local(todo, workers, on_result, on_progress)
+    finally:
+        step_bar.close()
+        run_bar.close()
+    return result
