@@ -64,7 +64,7 @@ def run_benchmark(
     eval_every: int,
     eval_episodes: int,
     out: str | Path,
-    scenario: str | None = "random",
+    scenario: str | None = None,
     backend: str = "local",
     workers: int = 1,
     ray_address: str | None = None,

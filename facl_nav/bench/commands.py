@@ -126,9 +126,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument(
         "--scenario",
-        default="random",
-        help="scenario of the training and evaluation envs (default 'random': seeded "
-        "random cluttered maps)",
+        default=None,
+        help="scenario kwarg of the training and evaluation envs: a scenario name or "
+        "'random' (seeded random cluttered maps). Default: each env's own default (goal "
+        "seeking: open field with a random start and goal per episode; avoidance and "
+        "fusion: random maps)",
     )
     p.add_argument(
         "--workers", type=positive_int, default=1, help="runs executed in parallel (default 1)"

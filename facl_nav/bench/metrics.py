@@ -40,6 +40,8 @@ from facl_nav.envs.pioneer import CONTROL_PERIOD
 
 #: Env ids of tasks that have no goal (success means surviving to the time limit).
 GOAL_FREE_ENV_IDS = frozenset({"facl_nav/ObstacleAvoidance-v0"})
+#: Env ids of tasks that end at a goal.
+GOAL_DIRECTED_ENV_IDS = frozenset({"facl_nav/GoalSeeking-v0", "facl_nav/FusedNavigation-v0"})
 
 #: Every metric an evaluation reports, with its unit, in report order.
 METRICS: dict[str, str] = {
@@ -96,13 +98,19 @@ def default_shortest_path_fn() -> ShortestPathFn:
 
 
 def is_goal_directed(env_id: str | None, env: gym.Env) -> bool:
-    """Whether episodes of this env end at a goal (so time to goal and SPL are defined)."""
+    """Whether episodes of this env end at a goal (so time to goal and SPL are defined).
+
+    Known ids are looked up; otherwise ``env.unwrapped.task.uses_goal`` (facl-nav's
+    ``NavEnv``) decides, else ``env.unwrapped.goal_directed``, else True.
+    """
+    if env_id in GOAL_DIRECTED_ENV_IDS:
+        return True
     if env_id in GOAL_FREE_ENV_IDS:
         return False
-    flag = getattr(env.unwrapped, "goal_directed", None)
-    if flag is not None:
-        return bool(flag)
-    return _field(getattr(env.unwrapped, "scenario", None), "goal") is not None
+    flag = getattr(getattr(env.unwrapped, "task", None), "uses_goal", None)
+    if flag is None:
+        flag = getattr(env.unwrapped, "goal_directed", None)
+    return True if flag is None else bool(flag)
 
 
 def _to_env_action(action: Any, space: gym.Space) -> Any:

@@ -6,8 +6,9 @@ traceback, so that a sweep reports the crash and goes on.
 
 Fairness, per run:
 
-* the training env is ``gym.make(env_id, action_type=<agent's>, scenario=<spec>)``,
-  seeded by the agent with the run seed;
+* the training env is ``gym.make(env_id, action_type=<agent's>[, scenario=<spec>])``
+  (without ``scenario`` the env's default: random start and goal, random maps where the
+  task has obstacles), seeded by the agent with the run seed;
 * the env-step budget counts every ``step`` of every training env copy (a wrapper counts
   them), and SB3 is stopped exactly at the budget;
 * the evaluations run at env steps 0, ``eval_every``, ``2 * eval_every``, ... and at the
@@ -56,7 +57,7 @@ class RunSpec:
     steps: int
     eval_every: int
     eval_episodes: int
-    scenario: str | None = "random"
+    scenario: str | None = None
     eval_seed_base: int = EVAL_SEED_BASE
     torch_threads: int = 1
 

@@ -36,7 +36,7 @@ def plan_runs(
     steps: int,
     eval_every: int,
     eval_episodes: int,
-    scenario: str | None = "random",
+    scenario: str | None = None,
     torch_threads: int = 1,
 ) -> list[RunSpec]:
     """Every (seed, env, agent) run, seed-major so that an early stop leaves balanced data."""

@@ -1,9 +1,10 @@
 """The simulated body: a pymunk space with static walls and obstacles and a dynamic P2-DX.
 
 The robot is a dynamic circle of :data:`~facl_nav.envs.pioneer.RADIUS` driven by
-differential-drive velocity commands: before each physics substep its velocity is set to the
-commanded forward speed along its heading and its angular velocity to the commanded turn
-rate; the contact solver keeps it out of walls. Sonars are cast from their mounts on the
+differential-drive velocity commands: before each physics step its velocity is set to the
+commanded forward speed along its heading (less any part pointing into a current contact)
+and its angular velocity to the commanded turn rate; the contact solver keeps it out of
+walls. Sonars are cast from their mounts on the
 map's own segment array (:mod:`facl_nav.envs.geometry`), a cone of rays per transducer.
 """
 
@@ -32,10 +33,6 @@ from facl_nav.envs.tasks import Reading
 CONTACT_TOLERANCE = 0.005
 #: Physics substeps per control period.
 SUBSTEPS = 1
-#: Force (N) and torque (N m) limits of the drive: enough to follow any command in free
-#: space within a substep, too little to push the robot into a wall.
-DRIVE_MAX_FORCE = 300.0
-DRIVE_MAX_TORQUE = 600.0
 
 
 class World:
@@ -83,21 +80,14 @@ class World:
         shape = pymunk.Circle(body, RADIUS)
         shape.friction = 0.0
         shape.elasticity = 0.0
-        # The wheels: a kinematic body carries the commanded velocities and two
-        # velocity-only joints drag the robot after it with bounded force, so the contact
-        # solver, not the drive, decides what happens at a wall.
-        drive = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        pivot = pymunk.PivotJoint(drive, body, (0.0, 0.0), (0.0, 0.0))
-        pivot.max_bias, pivot.max_force = 0.0, DRIVE_MAX_FORCE
-        gear = pymunk.GearJoint(drive, body, 0.0, 1.0)
-        gear.max_bias, gear.max_force = 0.0, DRIVE_MAX_TORQUE
-        space.add(body, shape, drive, pivot, gear)
-        self.space, self.body, self.drive = space, body, drive
+        space.add(body, shape)
+        self.space, self.body = space, body
+        self._normals: list[tuple[float, float]] = []
 
     # pymunk objects are rebuilt on unpickling; the body's full state is carried over.
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        del state["space"], state["body"], state["drive"]
+        del state["space"], state["body"]
         b = self.body
         state["_body_state"] = (tuple(b.position), b.angle, tuple(b.velocity), b.angular_velocity)
         return state
@@ -128,14 +118,33 @@ class World:
         return np.array([x, y, math.atan2(math.sin(a), math.cos(a))])
 
     def step(self, v: float, w: float, dt: float) -> None:
-        """Drive at forward speed v (m/s) and turn rate w (rad/s, + CCW) for dt seconds."""
-        body, drive = self.body, self.drive
+        """Drive at forward speed v (m/s) and turn rate w (rad/s, + CCW) for dt seconds.
+
+        The wheels cannot push into what the robot touches: the part of the commanded
+        velocity that points into a contact (pymunk's arbiters) is removed, so the robot
+        stops at a wall or slides along it.
+        """
+        body = self.body
         h = dt / SUBSTEPS
         for _ in range(SUBSTEPS):
             a = body.angle
-            drive.velocity = (v * math.cos(a), v * math.sin(a))
-            drive.angular_velocity = w
+            vx, vy = v * math.cos(a), v * math.sin(a)
+            self._normals.clear()
+            body.each_arbiter(self._collect_normal)
+            for nx, ny in self._normals:
+                into = vx * nx + vy * ny
+                if into > 0.0:
+                    vx, vy = vx - into * nx, vy - into * ny
+            body.velocity = (vx, vy)
+            body.angular_velocity = w
             self.space.step(h)
+
+    def _collect_normal(self, arbiter: pymunk.Arbiter) -> None:
+        """Record the unit normal (world frame) pointing from the robot into a contact."""
+        n = arbiter.normal
+        if arbiter.shapes[0].body is not self.body:
+            n = -n
+        self._normals.append((n.x, n.y))
 
     def clearance(self) -> float:
         """Gap (m) between the robot's circle and the nearest wall or obstacle edge."""

@@ -1,0 +1,533 @@
+"""A P2OS robot emulator backed by the pymunk world: a protocol-level stand-in for a P2-DX.
+
+:class:`RobotModel` is the robot: the P2OS state machine (SYNC0/1/2 with the SYNC2 identity,
+OPEN, CLOSE, commands) and the body (a :class:`~facl_nav.envs.world.World` following VEL and
+RVEL with the acceleration limits of :mod:`facl_nav.envs.pioneer`). Every 100 ms cycle,
+while open, it sends a standard SIP with the pose and the sonars encoded with the robot's
+conversion factors (p2dx by default). It moves only when its motors are enabled, stops when
+no client packet arrived for 2 s (watchdog) and resumes the last setpoint on the next packet.
+
+:class:`P2OSEmulator` serves a model over TCP (``socket://host:port``) or over a
+pseudo-terminal (a device path, like a real serial port), from one background thread.
+The robot outlives its connections: a client that disconnects without CLOSE leaves it open,
+streaming SIPs, exactly the situation the link's handshake recovers from.
+
+Faults (:class:`Faults`) can drop, corrupt or split packets, start the robot left open, or
+play old firmware that never answers CONFIG.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import logging
+import math
+import os
+import select
+import socket
+import threading
+import time
+import tty
+from collections import deque
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from facl_nav.envs import pioneer
+from facl_nav.envs.scenarios import Scenario, get_scenario
+from facl_nav.envs.world import World
+from facl_nav.p2os.codec import CommandPacket, Decoder, ProtocolError, encode_packet, parse_command
+from facl_nav.p2os.params import DEFAULT_SUBCLASS, RobotParams, params_for
+from facl_nav.p2os.protocol import SIP_CYCLE_S, WATCHDOG_S, Command, command_name
+from facl_nav.p2os.sip import (
+    HEADING_UNITS,
+    RobotIdentity,
+    encode_config,
+    encode_standard_sip,
+    encode_sync2,
+    wrap_angle,
+)
+
+log = logging.getLogger(__name__)
+
+#: Battery voltage the emulated robot reports (V).
+BATTERY_V = 12.5
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Transport and firmware faults to inject.
+
+    Attributes:
+        drop_rate: probability that a SIP is not sent.
+        corrupt_rate: probability that one byte of a SIP (after its header) is flipped.
+        split: write every packet in random fragments, with short pauses between them.
+        left_open: start as if an earlier client had left the robot open (SIPs streaming).
+        no_config: old firmware: never answer CONFIG.
+        seed: seed of the fault generator.
+    """
+
+    drop_rate: float = 0.0
+    corrupt_rate: float = 0.0
+    split: bool = False
+    left_open: bool = False
+    no_config: bool = False
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("drop_rate", "corrupt_rate"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {value}")
+
+
+class RobotModel:
+    """The emulated robot: P2OS state machine and simulated body (see the module docstring).
+
+    Args:
+        scenario: the world (a name, a scenario dict or a Scenario).
+        start: the start pose (x m, y m, theta rad); default the scenario's start.
+        name: the robot name sent in the SYNC2 echo.
+        subclass: the SYNC2 subclass; selects the conversion factors.
+        sonars_per_sip: sonars fired per 100 ms cycle (round robin; 8 = the whole ring).
+        sonar_noise_std: Gaussian range noise (m).
+        faults: the faults to inject.
+        rays_per_beam: rays per sonar beam in the world's sonar model.
+    """
+
+    robot_class = "Pioneer"
+
+    def __init__(
+        self,
+        scenario: str | dict[str, Any] | Scenario = "open_field",
+        start: tuple[float, float, float] | None = None,
+        *,
+        name: str = "facl-nav-emulator",
+        subclass: str = DEFAULT_SUBCLASS,
+        sonars_per_sip: int = 4,
+        sonar_noise_std: float = 0.0,
+        faults: Faults | None = None,
+        rays_per_beam: int = pioneer.SONAR_RAYS_PER_BEAM,
+    ) -> None:
+        if not 0 <= sonars_per_sip <= pioneer.NUM_SONARS:
+            raise ValueError(
+                f"sonars_per_sip must be in 0..{pioneer.NUM_SONARS}, got {sonars_per_sip}"
+            )
+        self.scenario = get_scenario(scenario)
+        self.world = World(
+            self.scenario, rays_per_beam=rays_per_beam, sonar_noise_std=sonar_noise_std
+        )
+        pose = start if start is not None else self.scenario.start
+        if pose is None:
+            raise ValueError("the scenario has no start pose: pass start=(x, y, theta)")
+        self.world.set_pose(*pose)
+        self.identity = RobotIdentity(name, self.robot_class, subclass)
+        self.params: RobotParams = params_for(subclass)
+        self.sonars_per_sip = int(sonars_per_sip)
+        self.faults = faults or Faults()
+        self.rng = np.random.default_rng(self.faults.seed)
+        self.decoder = Decoder()
+        #: Every command received while open or syncing: (monotonic time, name, arg).
+        self.log: deque[tuple[float, str, int | bytes | None]] = deque(maxlen=20000)
+        self.outbox: list[bytes] = []
+        self.sync_stage = 0
+        self.is_open = False
+        self.enabled = False
+        self.sonar_on = True
+        self.setpoint = (0.0, 0.0)  # (m/s, rad/s)
+        self.velocity = (0.0, 0.0)  # actual (m/s, rad/s)
+        self.max_trans = pioneer.MAX_TRANS_VEL_MM_S / 1000.0
+        self.max_rot = math.radians(pioneer.MAX_ROT_VEL_DEG_S)
+        self.last_packet = time.monotonic()
+        self.watchdog_tripped = False
+        self.sips_sent = 0
+        self.sips_dropped = 0
+        self.sips_corrupted = 0
+        self.bad_packets = 0
+        self._sonar_next = 0
+        self._origin = tuple(self.world.pose)  # odometry origin: the pose at power-on / SETO
+        if self.faults.left_open:
+            self.sync_stage = 3
+            self.is_open = True
+            self.enabled = True
+
+    # ------------------------------------------------------------------ client -> robot
+
+    def receive(self, data: bytes, now: float | None = None) -> None:
+        """Bytes from the client: decode and act on every complete packet."""
+        t = time.monotonic() if now is None else now
+        for body in self.decoder.feed(data):
+            try:
+                packet = parse_command(body)
+            except ProtocolError as exc:
+                self.bad_packets += 1
+                log.debug("emulator: bad packet: %s", exc)
+                continue
+            self.last_packet = t
+            if self.watchdog_tripped:
+                log.info("emulator: watchdog reset by a client packet")
+                self.watchdog_tripped = False
+            self._command(packet, t)
+
+    def _command(self, p: CommandPacket, t: float) -> None:
+        cmd, arg = p.command, p.arg
+        if not self.is_open:
+            self.log.append((t, f"SYNC{cmd}" if cmd <= 2 and self.sync_stage < 3 else "?", arg))
+            if cmd == Command.SYNC0:
+                self.sync_stage = 1
+                self.outbox.append(encode_packet(b"\x00"))
+            elif cmd == Command.SYNC1 and self.sync_stage == 1:
+                self.sync_stage = 2
+                self.outbox.append(encode_packet(b"\x01"))
+            elif cmd == Command.SYNC2 and self.sync_stage == 2:
+                self.sync_stage = 3
+                self.outbox.append(encode_packet(encode_sync2(self.identity)))
+            elif cmd == Command.OPEN and self.sync_stage == 3:
+                self.is_open = True
+                self.enabled = False
+                self.sonar_on = True
+                self.setpoint = (0.0, 0.0)
+            return
+        self.log.append((t, command_name(cmd), arg))
+        value = arg if isinstance(arg, int) else 0
+        if cmd == Command.PULSE or cmd == Command.OPEN:
+            return
+        if cmd == Command.CLOSE:
+            self.is_open = False
+            self.sync_stage = 0
+            self.enabled = False
+            self.setpoint = (0.0, 0.0)
+            self.velocity = (0.0, 0.0)
+        elif cmd == Command.ENABLE:
+            self.enabled = value != 0
+        elif cmd == Command.SETO:
+            self._origin = tuple(self.world.pose)
+        elif cmd == Command.VEL:
+            v = max(-self.max_trans, min(self.max_trans, value / 1000.0))
+            self.setpoint = (v, self.setpoint[1])
+        elif cmd == Command.RVEL:
+            w = max(-self.max_rot, min(self.max_rot, math.radians(value)))
+            self.setpoint = (self.setpoint[0], w)
+        elif cmd == Command.STOP:
+            self.setpoint = (0.0, 0.0)
+        elif cmd == Command.E_STOP:
+            self.setpoint = (0.0, 0.0)
+            self.velocity = (0.0, 0.0)
+        elif cmd == Command.SONAR:
+            self.sonar_on = value != 0
+        elif cmd == Command.CONFIG:
+            if not self.faults.no_config:
+                self.outbox.append(encode_packet(self._config_body()))
+        elif cmd == Command.SETV:
+            self.max_trans = min(abs(value), pioneer.MAX_TRANS_VEL_MM_S) / 1000.0
+        elif cmd == Command.SETRV:
+            self.max_rot = math.radians(min(abs(value), pioneer.MAX_ROT_VEL_DEG_S))
+        elif cmd in (Command.SETA, Command.SETRA, Command.BUMPSTALL):
+            pass  # accepted; the emulator keeps the pioneer acceleration limits
+        else:
+            log.debug("emulator: command %s is not emulated", command_name(cmd))
+
+    def _config_body(self) -> bytes:
+        return encode_config(
+            {
+                "robot_type": self.robot_class,
+                "subtype": self.identity.subclass,
+                "serial_number": "EMU-0001",
+                "four_motors": 0,
+                "rot_vel_top": int(pioneer.MAX_ROT_VEL_DEG_S),
+                "trans_vel_top": int(pioneer.MAX_TRANS_VEL_MM_S),
+                "rot_accel_top": int(math.degrees(pioneer.ROT_ACCEL)),
+                "trans_accel_top": int(pioneer.TRANS_ACCEL * 1000),
+                "pwm_max": 1000,
+                "name": self.identity.name,
+                "sip_cycle_ms": int(SIP_CYCLE_S * 1000),
+                "host_baud": 0,
+                "aux_baud": 0,
+                "gripper": 0,
+                "front_sonar": 1,
+                "rear_sonar": 0,
+                "low_battery_decivolts": 110,
+                "rev_count": 16570,
+                "watchdog_ms": int(WATCHDOG_S * 1000),
+            }
+        )
+
+    # ------------------------------------------------------------------ the 100 ms cycle
+
+    def tick(self, now: float | None = None, dt: float = pioneer.CONTROL_PERIOD) -> None:
+        """One SIP cycle: watchdog, motors (acceleration-limited), world, then a SIP."""
+        t = time.monotonic() if now is None else now
+        if self.is_open and not self.watchdog_tripped and t - self.last_packet > WATCHDOG_S:
+            log.info("emulator: watchdog: no client packet for %.1f s, stopping", WATCHDOG_S)
+            self.watchdog_tripped = True
+        drive = self.is_open and self.enabled and not self.watchdog_tripped
+        target = self.setpoint if drive else (0.0, 0.0)
+        v = _approach(self.velocity[0], target[0], pioneer.TRANS_ACCEL * dt)
+        w = _approach(self.velocity[1], target[1], pioneer.ROT_ACCEL * dt)
+        self.velocity = (v, w)
+        if v or w:
+            self.world.step(v, w, dt)
+        if self.is_open:
+            self._send_sip()
+
+    def odometry_pose(self) -> tuple[float, float, float]:
+        """The pose (x m, y m, theta rad) relative to the odometry origin (power-on or SETO)."""
+        x, y, th = self.world.pose
+        ox, oy, oth = self._origin
+        c, s = math.cos(oth), math.sin(oth)
+        dx, dy = x - ox, y - oy
+        return c * dx + s * dy, -s * dx + c * dy, wrap_angle(th - oth)
+
+    def sip_body(self) -> bytes:
+        """The standard SIP of the present state (advances the sonar firing order)."""
+        p = self.params
+        x, y, th = self.odometry_pose()
+        v, w = self.velocity
+        v_mm = v * 1000.0
+        half_diff_mm = w / p.diff_conv  # (right - left) / 2 in mm/s
+        collision = self.world.in_collision()
+        stall = 0
+        if collision:
+            stall |= 0x0200 if v >= 0 else 0x0002  # first front / rear bumper
+            if v or w:
+                stall |= 0x0101  # both wheels stalled
+        sonar: list[tuple[int, int]] = []
+        if self.sonar_on and self.sonars_per_sip:
+            ranges = self.world.read_sonar(self.rng)
+            for _ in range(self.sonars_per_sip):
+                i = self._sonar_next
+                self._sonar_next = (i + 1) % pioneer.NUM_SONARS
+                sonar.append((i, min(0xFFFF, int(round(ranges[i] * 1000.0 / p.range_conv)))))
+        th_raw = int(round(th / p.angle_conv)) % HEADING_UNITS
+        return encode_standard_sip(
+            moving=bool(v or w),
+            x_raw=int(round(x * 1000.0 / p.dist_conv)),
+            y_raw=int(round(y * 1000.0 / p.dist_conv)),
+            th_raw=th_raw,
+            left_vel_raw=int(round((v_mm - half_diff_mm) / p.vel_conv)),
+            right_vel_raw=int(round((v_mm + half_diff_mm) / p.vel_conv)),
+            battery_decivolts=int(round(BATTERY_V * 10)),
+            stall_bumpers=stall,
+            control_raw=th_raw,
+            flags=(0x0001 if self.enabled else 0) | (0x0002 if self.sonar_on else 0),
+            compass_raw=0,
+            sonar=sonar,
+        )
+
+    def _send_sip(self) -> None:
+        packet = encode_packet(self.sip_body())
+        f = self.faults
+        if f.drop_rate and self.rng.random() < f.drop_rate:
+            self.sips_dropped += 1
+            return
+        if f.corrupt_rate and self.rng.random() < f.corrupt_rate:
+            buf = bytearray(packet)
+            buf[int(self.rng.integers(3, len(buf)))] ^= int(self.rng.integers(1, 256))
+            packet = bytes(buf)
+            self.sips_corrupted += 1
+        self.sips_sent += 1
+        self.outbox.append(packet)
+
+    def take_outbox(self) -> list[bytes]:
+        """The packets waiting to be written (and empty the box)."""
+        out, self.outbox = self.outbox, []
+        return out
+
+    def commands(self) -> list[tuple[str, int | bytes | None]]:
+        """The received commands as (name, arg), oldest first."""
+        return [(name, arg) for _, name, arg in self.log]
+
+
+def _approach(value: float, target: float, step: float) -> float:
+    """Move ``value`` towards ``target`` by at most ``step``."""
+    if abs(target - value) <= step:
+        return target
+    return value + math.copysign(step, target - value)
+
+
+class P2OSEmulator:
+    """Serve a :class:`RobotModel` over TCP or a pseudo-terminal from a background thread.
+
+    Use :meth:`listen` or :meth:`open_pty`, then :meth:`start`; :attr:`url` is what a client
+    passes to :class:`~facl_nav.p2os.link.P2OSLink`. A context manager stops the thread.
+    """
+
+    def __init__(self, model: RobotModel | None = None, **model_kwargs: Any) -> None:
+        self.model = model if model is not None else RobotModel(**model_kwargs)
+        self.url: str | None = None
+        self._lock = threading.Lock()
+        self._listener: socket.socket | None = None
+        self._client: socket.socket | None = None
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self.connections = 0
+
+    # ------------------------------------------------------------------ transports
+
+    def listen(self, host: str = "127.0.0.1", port: int = 0) -> str:
+        """Listen on TCP ``host:port`` (0: any free port); returns ``socket://host:port``."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host, port))
+        sock.listen(1)
+        sock.setblocking(False)
+        self._listener = sock
+        bound_host, bound_port = sock.getsockname()[:2]
+        self.url = f"socket://{bound_host}:{bound_port}"
+        return self.url
+
+    def open_pty(self) -> str:
+        """Create a pseudo-terminal; returns the device path a client opens like a serial port."""
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave  # keep the slave open: no EIO between clients
+        self.url = os.ttyname(slave)
+        return self.url
+
+    # ------------------------------------------------------------------ thread
+
+    def start(self) -> P2OSEmulator:
+        """Start serving (call :meth:`listen` or :meth:`open_pty` first)."""
+        if self.url is None:
+            raise RuntimeError("call listen() or open_pty() before start()")
+        self._thread = threading.Thread(target=self._run, name="p2os-emulator", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread and close every descriptor; idempotent."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        for sock in (self._client, self._listener):
+            if sock is not None:
+                with contextlib.suppress(OSError):
+                    sock.close()
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._client = self._listener = None
+        self._master = self._slave = None
+
+    def __enter__(self) -> P2OSEmulator:
+        if self._thread is None:
+            self.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()
+
+    def drop_client(self) -> None:
+        """Cut the present TCP connection (the robot stays as it is, e.g. left open)."""
+        with self._lock:
+            if self._client is not None:
+                with contextlib.suppress(OSError):
+                    self._client.close()
+                self._client = None
+
+    def _run(self) -> None:
+        model = self.model
+        next_tick = time.monotonic() + SIP_CYCLE_S
+        try:
+            while not self._stop.is_set():
+                timeout = max(0.0, next_tick - time.monotonic())
+                readers = [s for s in (self._listener, self._client) if s is not None]
+                if self._master is not None:
+                    readers.append(self._master)
+                try:
+                    ready, _, _ = select.select(readers, [], [], timeout)
+                except (OSError, ValueError):
+                    ready = []
+                    self.drop_client()
+                for r in ready:
+                    if r is self._listener:
+                        self._accept()
+                    else:
+                        data = self._read(r)
+                        if data:
+                            with self._lock:
+                                model.receive(data)
+                self._flush()
+                if time.monotonic() >= next_tick:
+                    with self._lock:
+                        model.tick()
+                    self._flush()
+                    next_tick += SIP_CYCLE_S
+                    if next_tick < time.monotonic():  # fell behind: do not burst
+                        next_tick = time.monotonic() + SIP_CYCLE_S
+        except Exception:  # noqa: BLE001 - report, never die silently
+            log.exception("emulator thread failed")
+            raise
+
+    def _accept(self) -> None:
+        assert self._listener is not None
+        try:
+            conn, _ = self._listener.accept()
+        except BlockingIOError:
+            return
+        conn.setblocking(True)
+        conn.settimeout(1.0)
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.drop_client()  # one cable: a new client replaces the old one
+        with self._lock:
+            self._client = conn
+            self.model.decoder.reset()
+        self.connections += 1
+
+    def _read(self, r: socket.socket | int) -> bytes:
+        try:
+            if isinstance(r, int):
+                return os.read(r, 4096)
+            data = r.recv(4096)
+        except BlockingIOError:
+            return b""
+        except OSError:
+            if not isinstance(r, int):
+                self.drop_client()
+            return b""
+        if not data:
+            self.drop_client()  # the client hung up; the robot stays as it is
+        return data
+
+    def _flush(self) -> None:
+        packets = self.model.take_outbox()
+        if not packets:
+            return
+        split = self.model.faults.split
+        for packet in packets:
+            if split and len(packet) > 1:
+                cuts = sorted({int(c) for c in self.model.rng.integers(1, len(packet), size=2)})
+                chunks = [packet[a:b] for a, b in zip([0, *cuts], [*cuts, len(packet)])]
+            else:
+                chunks = [packet]
+            for chunk in chunks:
+                self._write(chunk)
+                if split:
+                    time.sleep(0.002)
+
+    def _write(self, data: bytes) -> None:
+        if self._master is not None:
+            try:
+                os.write(self._master, data)
+            except OSError as exc:
+                if exc.errno not in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EIO):
+                    raise
+            return
+        client = self._client
+        if client is None:
+            return
+        try:
+            client.sendall(data)
+        except OSError:
+            self.drop_client()
