@@ -21,6 +21,8 @@ from facl_nav.bench.report import CURVE_METRICS, LABELS, POI_METRICS  # noqa: E4
 
 #: Resolution of the saved figures (dots per inch); keeps each PNG small.
 DPI = 72
+#: Metrics in [0, 1], drawn on a fixed axis.
+_RATE_METRICS = frozenset({"success_rate", "collision_rate", "timeout_rate", "spl"})
 
 
 def _short(env_id: str) -> str:
@@ -65,6 +67,8 @@ def plot_curves(summary: dict[str, Any], x_key: str, path: Path) -> Path:
                 hi = [_nan(v) for v in curve[metric]["high"]]
                 (line,) = ax.plot(x, y, label=agent, lw=1.5)
                 ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+            if metric in _RATE_METRICS:
+                ax.set_ylim(-0.05, 1.05)
             if i == 0:
                 ax.set_title(_short(env_id), fontsize=9)
             if j == 0:
