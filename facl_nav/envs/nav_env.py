@@ -38,8 +38,9 @@ means "no collision so far".
 ``scenario`` is a name (see :data:`facl_nav.envs.scenarios.SCENARIOS`), a plain dict (see
 :mod:`facl_nav.envs.scenarios`) or ``"random"`` (a new seeded random cluttered map at each
 reset, options in ``map_options``). ``randomize=True`` draws a new start and goal in free
-space at each reset. Defaults: goal seeking ``open_field`` with ``randomize=True``; avoidance
-and fusion ``random``. ``reset(options={"scenario": ..., "start": [x, y, theta],
+space at each reset. Defaults: goal seeking ``open_field`` with ``randomize=True`` (a given
+scenario keeps its own start and goal unless ``randomize=True``); avoidance and fusion
+``random``. ``reset(options={"scenario": ..., "start": [x, y, theta],
 "goal": [x, y]})`` overrides these for one episode.
 
 ## info (at reset and every step)
@@ -115,7 +116,9 @@ class NavEnv(gym.Env):
         self.map_options = dict(map_options or {})
         if self._random_maps:
             random_cluttered(np.random.default_rng(0), **self.map_options)  # check options now
-        self.randomize = (self.task.name == "goal_seeking") if randomize is None else randomize
+        if randomize is None:  # random starts and goals for goal seeking's default field
+            randomize = scenario is None and self.task.name == "goal_seeking"
+        self.randomize = bool(randomize)
         self._world_kwargs = {
             "rays_per_beam": rays_per_beam,
             "sonar_noise_std": sonar_noise_std,

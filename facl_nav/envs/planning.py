@@ -115,9 +115,35 @@ class OccupancyGrid:
                         heapq.heappush(heap, (ng + h((nr, nc)), ng, (nr, nc)))
         if not np.isfinite(dist[cb]):
             return float("inf")
-        centre = lambda rc: (self.xs[rc[1]], self.ys[rc[0]])  # noqa: E731
-        ends = np.hypot(*np.subtract(a, centre(ca))) + np.hypot(*np.subtract(b, centre(cb)))
-        return float(dist[cb] * self.resolution + ends)
+        # Walk the cells back from the goal, then pull the string taut: keep a cell only
+        # where the straight line from the last kept point would leave free space.
+        cells = [cb]
+        while cells[-1] != ca:
+            r, c = cells[-1]
+            cells.append(
+                min(
+                    ((r + dr, c + dc) for dr, dc, _ in steps
+                     if 0 <= r + dr < rows and 0 <= c + dc < cols),
+                    key=lambda rc: dist[rc] if np.isfinite(dist[rc]) else np.inf,
+                )
+            )  # fmt: skip
+        points = [tuple(b)] + [(self.xs[c], self.ys[r]) for r, c in cells] + [tuple(a)]
+        length, anchor, k = 0.0, points[0], 1
+        while k < len(points) - 1:
+            if not self.line_of_sight(anchor, points[k + 1]):
+                length += float(np.hypot(points[k][0] - anchor[0], points[k][1] - anchor[1]))
+                anchor = points[k]
+            k += 1
+        return length + float(np.hypot(points[-1][0] - anchor[0], points[-1][1] - anchor[1]))
+
+    def line_of_sight(self, p: tuple[float, float], q: tuple[float, float]) -> bool:
+        """Does the straight segment from p to q (m) stay in free cells?"""
+        n = int(np.ceil(np.hypot(q[0] - p[0], q[1] - p[1]) / (0.25 * self.resolution))) + 1
+        for t in np.linspace(0.0, 1.0, n):
+            r, c = self.cell((p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])))
+            if not self.free[r, c]:
+                return False
+        return True
 
 
 def shortest_path_length(

@@ -174,7 +174,11 @@ class RobotModel:
     def _command(self, p: CommandPacket, t: float) -> None:
         cmd, arg = p.command, p.arg
         if not self.is_open:
-            self.log.append((t, f"SYNC{cmd}" if cmd <= 2 and self.sync_stage < 3 else "?", arg))
+            if cmd == Command.OPEN and self.sync_stage == 3:
+                name = "OPEN"
+            else:
+                name = f"SYNC{cmd}" if cmd <= 2 else command_name(cmd)
+            self.log.append((t, name, arg))
             if cmd == Command.SYNC0:
                 self.sync_stage = 1
                 self.outbox.append(encode_packet(b"\x00"))
