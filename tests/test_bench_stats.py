@@ -21,7 +21,9 @@ def test_iqm_known_values() -> None:
     # Fewer than 4 values: nothing cut, the plain mean.
     assert stats.iqm([1.0, 2.0, 6.0]) == pytest.approx(3.0)
     # Row-wise.
-    np.testing.assert_allclose(stats.iqm(np.array([[1, 2, 3, 4], [4, 4, 4, 100]]), axis=1), [2.5, 4])
+    np.testing.assert_allclose(
+        stats.iqm(np.array([[1, 2, 3, 4], [4, 4, 4, 100]]), axis=1), [2.5, 4]
+    )
 
 
 @given(st.lists(st.floats(-1e6, 1e6), min_size=1, max_size=40))

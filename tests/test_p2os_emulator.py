@@ -19,6 +19,7 @@ P2DX = ROBOT_PARAMS["p2dx"]
 def opened(model: RobotModel, t: float = 0.0) -> None:
     for cmd in (Command.SYNC0, Command.SYNC1, Command.SYNC2, Command.OPEN):
         model.receive(encode_command(cmd), now=t)
+    model.take_outbox()  # the sync echoes
 
 
 def sips(model: RobotModel) -> list:

@@ -1,0 +1,1017 @@
+"""Fuzzy Actor-Critic Learning (FACL), section 2 of Souissi & Rezine, after Jouffe (1997).
+
+The learner is a zero-order Takagi-Sugeno system (:mod:`facl_nav.agents.fis`) whose rule
+``i`` holds a critic conclusion ``v[i]`` and a quality ``q[i, u]`` for each of the ``J``
+discrete actions ``u`` shared by all rules. One time step, with the paper's equation
+numbers (also written next to the code that implements each of them):
+
+* (1)  ``V(S) = sum_i phi_i v_i``, ``phi`` the normalised truth values of the firing rules.
+* (10) the value of the new state with the old parameters, ``V_t(S_{t+1})``; 0 when
+  ``S_{t+1}`` is terminal (a terminal state cuts the bootstrap; a time-limit truncation
+  does not: it bootstraps on the last observation).
+* (11) Baird's residual correction of the critic trace, ``phibar_t - gamma rho phi_{t+1}``.
+  *Reading chosen*: the corrected trace is used by this step's (13) and (14) only; the
+  recursion (18) continues from the uncorrected trace (the residual term belongs to the
+  current transition, as in Baird's residual-gradient update; a persistent correction would
+  keep subtracting ``phi_{t+1}`` from the memory of later steps). With ``rho = 0`` this is
+  plain TD(lambda).
+* (2)/(12) the TD error ``eps = r + gamma V_t(S_{t+1}) - V_t(S_t)``.
+* (13) Delta-Bar-Delta critic rates per rule: ``delta_i = eps phibar_i``; ``beta_i + kappa``
+  if ``deltabar_i delta_i > 0``, ``beta_i (1 - decrease)`` if ``< 0``; ``deltabar_i =
+  (1 - average) delta_i + average deltabar_i``. The paper uses one psi for ``decrease`` and
+  ``average`` and gives no numbers: we keep two (see :class:`FACLParams`) and clip
+  ``beta`` to ``[beta_min, beta_max]``.
+* (14) ``v += eps beta * phibar``;  (15) ``q += eps e`` (times ``actor_lr``, 1 in the paper).
+* (16) the new state's value with the new parameters, ``V_{t+1}(S_{t+1})``, kept for the
+  next TD error.
+* (17)/(20) the election in every firing rule: ``argmax_u q(u) + eta(u) + rho(u)``, with
+  (21)-(23) the random term ``eta = s_f psi``, ``psi`` i.i.d. Exp(1) and ``s_f =
+  s_p (max q - min q) / max psi`` (1 when all qualities are equal), so the largest noise is
+  ``s_p`` times the qualities' spread; and (24) the directed term ``rho(u) = theta /
+  exp(n(u))`` over (25) the per-rule counts of elections ``n``.
+  (Taken as 0 after :data:`DIRECTED_HORIZON` elections, below 1e-27 theta.)
+* (4) the global action: the phi-weighted sum of the elected actions. Goal seeking elects
+  (rotation, translation) pairs; avoidance and fusion elect rotations and the env's frontal
+  law sets the translation.
+* (18)/(19) the traces: ``phibar = gamma lambda phibar + phi`` and
+  ``e = gamma lambda' e + phi`` on the elected action of each firing rule; values under
+  ``trace_floor`` are set to 0 (subnormal floats would slow everything tenfold).
+
+The executed action is the one whose qualities are updated: the elected indices that make
+the global action are the ones added to the actor trace.
+
+Two implementations of one step give the same numbers: a plain-numpy reference
+(``fast=False``, readable) and a numba kernel (``fast=True``, the default). Both draw the
+exploration vectors ``psi`` from the agent's numpy Generator in the same blocks, and both
+sum over the firing rules slot by slot in the same order.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import zipfile
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numba import njit
+
+from facl_nav.agents.fis import GridFIS, fire_kernel, make_fis
+
+#: Version of the saved-model format.
+FORMAT_VERSION = 1
+#: Number of elections after which the directed-exploration term (24) is taken as 0.
+DIRECTED_HORIZON = 64
+#: Exploration vectors drawn per refill of the psi stream (about this many numbers).
+PSI_BLOCK_NUMBERS = 1 << 16
+
+
+@dataclass(frozen=True)
+class FACLParams:
+    """FACL's parameters (paper's names in brackets). Defaults: the goal-seeking preset.
+
+    Attributes:
+        gamma: discount factor [gamma].
+        lam: critic trace decay [lambda].
+        lam_actor: actor trace decay [lambda'].
+        rho: residual weight of Baird's correction (11) [rho], in [0, 1].
+        s_p: largest random noise relative to the qualities' spread (21) [s_p].
+        theta: weight of the directed exploration (24) [theta].
+        beta0: initial (and, without Delta-Bar-Delta, constant) critic rate [beta].
+        beta_min, beta_max: bounds of the critic rates (not in the paper).
+        dbd_kappa: additive increase of a rate (13) [k].
+        dbd_decrease: relative decrease of a rate (13) [psi].
+        dbd_average: weight of the past in the average deltabar (13) [psi].
+        actor_lr: factor on the actor update (15); 1 in the paper.
+        residual: use the residual correction (11); False is plain TD(lambda).
+        delta_bar_delta: adapt the critic rates (13); False keeps them at beta0.
+        directed: use the directed exploration (24)-(25).
+        trace_floor: traces below this are set to 0.
+    """
+
+    gamma: float = 0.9
+    lam: float = 0.9
+    lam_actor: float = 0.9
+    rho: float = 0.5
+    s_p: float = 0.1
+    theta: float = 50.0
+    beta0: float = 0.05
+    beta_min: float = 1e-3
+    beta_max: float = 0.5
+    dbd_kappa: float = 0.005
+    dbd_decrease: float = 0.2
+    dbd_average: float = 0.7
+    actor_lr: float = 1.0
+    residual: bool = True
+    delta_bar_delta: bool = True
+    directed: bool = True
+    trace_floor: float = 1e-12
+
+    def __post_init__(self) -> None:
+        for name in ("gamma", "lam", "lam_actor", "rho", "dbd_decrease", "dbd_average"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {value}")
+        for name in ("s_p", "theta", "dbd_kappa", "actor_lr", "trace_floor"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value}")
+        if not 0.0 < self.beta_min <= self.beta0 <= self.beta_max:
+            raise ValueError(
+                "need 0 < beta_min <= beta0 <= beta_max, got"
+                f" {self.beta_min}, {self.beta0}, {self.beta_max}"
+            )
+
+    def kernel_vector(self) -> np.ndarray:
+        """The parameters as the float64 vector the step functions read (see ``_P_*``)."""
+        return np.array(
+            [
+                self.gamma,
+                self.gamma * self.lam,
+                self.gamma * self.lam_actor,
+                self.gamma * self.rho if self.residual else 0.0,
+                self.s_p,
+                self.dbd_kappa,
+                1.0 - self.dbd_decrease,
+                self.dbd_average,
+                1.0 - self.dbd_average,
+                self.beta_min,
+                self.beta_max,
+                self.trace_floor,
+                self.actor_lr,
+                1.0 if self.delta_bar_delta else 0.0,
+            ],
+            dtype=np.float64,
+        )
+
+
+# Indices into FACLParams.kernel_vector().
+_P_GAMMA, _P_GL, _P_GLA, _P_GRHO, _P_SP, _P_KAPPA, _P_DEC, _P_AVG, _P_1MAVG = range(9)
+_P_BMIN, _P_BMAX, _P_FLOOR, _P_ALR, _P_DBD = range(9, 14)
+
+_PAPER_GOAL = {"theta": 50.0, "lam": 0.9, "lam_actor": 0.9, "rho": 0.5, "s_p": 0.1, "gamma": 0.9}
+#: Parameters per behaviour. Goal seeking and fusion are the paper's (sections 4.1, 4.3);
+#: the paper gives none for avoidance, which keeps the goal-seeking values.
+PRESETS: dict[str, dict[str, float]] = {
+    "goal_seeking": dict(_PAPER_GOAL),
+    "obstacle_avoidance": dict(_PAPER_GOAL),
+    "fused": {**_PAPER_GOAL, "theta": 20.0, "s_p": 0.9},
+}
+
+PARAM_NAMES = tuple(f.name for f in fields(FACLParams))
+
+
+def preset(task: str, **overrides: Any) -> FACLParams:
+    """The parameters of a behaviour, with keyword overrides; unknown names are a TypeError."""
+    if task not in PRESETS:
+        raise ValueError(f"unknown task {task!r}; allowed: {', '.join(PRESETS)}")
+    unknown = sorted(set(overrides) - set(PARAM_NAMES))
+    if unknown:
+        raise TypeError(
+            f"unknown FACL parameter(s) {unknown}; allowed: {', '.join(PARAM_NAMES)}"
+        )
+    return FACLParams(**{**PRESETS[task], **overrides})
+
+
+def directed_table(theta: float, enabled: bool = True) -> np.ndarray:
+    """rho(n) = theta / exp(n) (24) for n = 0 .. DIRECTED_HORIZON - 1 (zeros if disabled)."""
+    if not enabled:
+        return np.zeros(DIRECTED_HORIZON)
+    return theta / np.exp(np.arange(DIRECTED_HORIZON, dtype=np.float64))
+
+
+def random_exploration(q: np.ndarray, psi: np.ndarray, s_p: float) -> np.ndarray:
+    """The random exploration term eta = s_f psi of one rule, (21)-(22).
+
+    ``q`` (J,) the rule's qualities, ``psi`` (J,) positive Exp(1) draws. The largest entry
+    of the result is ``s_p (max q - min q)`` unless all qualities are equal (then psi).
+    """
+    qmax, qmin = float(np.max(q)), float(np.min(q))
+    s_f = 1.0 if qmax == qmin else s_p * (qmax - qmin) / float(np.max(psi))  # (21)
+    return s_f * psi  # (22)
+
+
+# --- the plain-numpy reference step --------------------------------------------------------
+
+
+@dataclass
+class _Arrays:
+    """The learner's state. N rules, J actions, S = 2^n slots."""
+
+    v: np.ndarray  # (N,) critic conclusions
+    q: np.ndarray  # (N, J) action qualities
+    beta: np.ndarray  # (N,) critic rates
+    dbar: np.ndarray  # (N,) Delta-Bar-Delta averages
+    counts: np.ndarray  # (N, J) int64 elections per rule and action
+    zc: np.ndarray  # (N,) critic trace phibar
+    ze: np.ndarray  # (N, J) actor trace e
+    rules: np.ndarray  # (S,) int64 the current state's slots
+    phi: np.ndarray  # (S,) their truth values
+    elected: np.ndarray  # (S,) int64 elected action per slot (-1 where phi = 0)
+    rules2: np.ndarray  # (S,) scratch: next state's slots
+    phi2: np.ndarray  # (S,)
+    zc_tmp: np.ndarray  # (N,) scratch: the corrected trace (11)
+    scal: np.ndarray  # (2,) V_t(S_t) and the last TD error
+    out: np.ndarray  # (2,) global command: rotation deg/s, translation mm/s
+
+    @classmethod
+    def zeros(cls, n_rules: int, n_actions: int, n_slots: int, beta0: float) -> _Arrays:
+        return cls(
+            v=np.zeros(n_rules),
+            q=np.zeros((n_rules, n_actions)),
+            beta=np.full(n_rules, float(beta0)),
+            dbar=np.zeros(n_rules),
+            counts=np.zeros((n_rules, n_actions), dtype=np.int64),
+            zc=np.zeros(n_rules),
+            ze=np.zeros((n_rules, n_actions)),
+            rules=np.zeros(n_slots, dtype=np.int64),
+            phi=np.zeros(n_slots),
+            elected=np.full(n_slots, -1, dtype=np.int64),
+            rules2=np.zeros(n_slots, dtype=np.int64),
+            phi2=np.zeros(n_slots),
+            zc_tmp=np.zeros(n_rules),
+            scal=np.zeros(2),
+            out=np.zeros(2),
+        )
+
+    #: Arrays saved with a model (the scratch ones are not).
+    SAVED = ("v", "q", "beta", "dbar", "counts", "zc", "ze", "rules", "phi", "elected", "scal")
+
+
+def _ref_value(rules: np.ndarray, phi: np.ndarray, v: np.ndarray) -> float:
+    """(1) V = sum over the firing slots of phi_i v_i, slot by slot."""
+    total = 0.0
+    for s in range(len(rules)):
+        total += phi[s] * v[rules[s]]
+    return total
+
+
+def _ref_elect(a: _Arrays, psi: np.ndarray, P: np.ndarray, rho_tab: np.ndarray) -> None:
+    """(17)/(20): elect an action in every firing rule; (25) count it."""
+    for s in range(len(a.rules)):
+        if a.phi[s] <= 0.0:
+            a.elected[s] = -1
+            continue
+        i = a.rules[s]
+        eta = random_exploration(a.q[i], psi[s], P[_P_SP])  # (21)-(23)
+        n = a.counts[i]
+        directed = np.where(n < DIRECTED_HORIZON, rho_tab[np.minimum(n, DIRECTED_HORIZON - 1)], 0)
+        score = a.q[i] + eta + directed  # (20), with (24)
+        best = int(np.argmax(score))
+        a.elected[s] = best
+        a.counts[i, best] += 1  # (25)
+
+
+def _ref_command(a: _Arrays, actions: np.ndarray) -> None:
+    """(4) the global action: phi-weighted sum of the elected actions (deg/s, mm/s)."""
+    rot = trans = 0.0
+    for s in range(len(a.rules)):
+        if a.elected[s] >= 0:
+            rot += a.phi[s] * actions[a.elected[s], 0]
+            trans += a.phi[s] * actions[a.elected[s], 1]
+    a.out[0], a.out[1] = rot, trans
+
+
+def _ref_add_traces(a: _Arrays) -> None:
+    """The phi_{t+1} terms of (18) and (19)."""
+    for s in range(len(a.rules)):
+        if a.elected[s] >= 0:
+            a.zc[a.rules[s]] += a.phi[s]  # (18)
+            a.ze[a.rules[s], a.elected[s]] += a.phi[s]  # (19)
+
+
+def ref_begin(
+    fis: GridFIS,
+    a: _Arrays,
+    x: np.ndarray,
+    psi: np.ndarray,
+    P: np.ndarray,
+    rho_tab: np.ndarray,
+    actions: np.ndarray,
+) -> None:
+    """Start an episode in state ``x``: traces cleared, V(S_0) (1), election, command (4)."""
+    a.rules[:], a.phi[:] = fis.fire(x)
+    a.scal[0] = _ref_value(a.rules, a.phi, a.v)  # (1)
+    a.zc[:] = 0.0
+    a.ze[:] = 0.0
+    _ref_elect(a, psi, P, rho_tab)
+    _ref_add_traces(a)
+    _ref_command(a, actions)
+
+
+def ref_step(
+    fis: GridFIS,
+    a: _Arrays,
+    x: np.ndarray,
+    reward: float,
+    terminal: bool,
+    episode_end: bool,
+    psi: np.ndarray,
+    P: np.ndarray,
+    rho_tab: np.ndarray,
+    actions: np.ndarray,
+) -> None:
+    """Learn from the transition to ``x`` with ``reward``; elect the next action unless the
+    episode ended. ``terminal``: x is a terminal state (no bootstrap)."""
+    if terminal:
+        a.phi2[:] = 0.0
+        a.rules2[:] = a.rules
+        v_next = 0.0
+    else:
+        a.rules2[:], a.phi2[:] = fis.fire(x)
+        v_next = _ref_value(a.rules2, a.phi2, a.v)  # (10)
+    zc_eff = a.zc.copy()
+    for s in range(len(a.rules2)):
+        zc_eff[a.rules2[s]] -= P[_P_GRHO] * a.phi2[s]  # (11)
+    eps = reward + P[_P_GAMMA] * v_next - a.scal[0]  # (2)/(12)
+    if P[_P_DBD] > 0.0:  # (13)
+        delta = eps * zc_eff
+        sign = a.dbar * delta
+        beta = np.where(sign > 0.0, a.beta + P[_P_KAPPA], a.beta)
+        beta = np.where(sign < 0.0, a.beta * P[_P_DEC], beta)
+        a.beta[:] = np.minimum(np.maximum(beta, P[_P_BMIN]), P[_P_BMAX])
+        a.dbar[:] = P[_P_1MAVG] * delta + P[_P_AVG] * a.dbar
+    a.v += eps * a.beta * zc_eff  # (14)
+    a.q += P[_P_ALR] * eps * a.ze  # (15)
+    a.scal[1] = eps
+    if episode_end:
+        return
+    a.rules[:], a.phi[:] = a.rules2, a.phi2
+    a.scal[0] = _ref_value(a.rules, a.phi, a.v)  # (16)
+    a.zc *= P[_P_GL]  # (18), decay
+    a.zc[np.abs(a.zc) < P[_P_FLOOR]] = 0.0
+    a.ze *= P[_P_GLA]  # (19), decay
+    a.ze[np.abs(a.ze) < P[_P_FLOOR]] = 0.0
+    _ref_elect(a, psi, P, rho_tab)  # (17)
+    _ref_add_traces(a)  # (18), (19)
+    _ref_command(a, actions)  # (4)
+
+
+# --- the numba fast step -------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _nb_value(rules, phi, v):  # pragma: no cover - compiled
+    total = 0.0
+    for s in range(rules.shape[0]):
+        total += phi[s] * v[rules[s]]
+    return total  # (1)
+
+
+@njit(cache=True)
+def _nb_elect(rules, phi, elected, q, counts, psi, s_p, rho_tab):  # pragma: no cover
+    n_act = q.shape[1]
+    horizon = rho_tab.shape[0]
+    for s in range(rules.shape[0]):
+        if phi[s] <= 0.0:
+            elected[s] = -1
+            continue
+        i = rules[s]
+        qmax = q[i, 0]
+        qmin = q[i, 0]
+        pmax = psi[s, 0]
+        for u in range(1, n_act):
+            qmax = max(qmax, q[i, u])
+            qmin = min(qmin, q[i, u])
+            pmax = max(pmax, psi[s, u])
+        s_f = 1.0 if qmax == qmin else s_p * (qmax - qmin) / pmax  # (21)
+        best = -1
+        best_score = -np.inf
+        for u in range(n_act):
+            n = counts[i, u]
+            directed = rho_tab[n] if n < horizon else 0.0  # (24)
+            score = q[i, u] + s_f * psi[s, u] + directed  # (20), (22)
+            if score > best_score:
+                best_score = score
+                best = u
+        elected[s] = best
+        counts[i, best] += 1  # (25)
+
+
+@njit(cache=True)
+def _nb_finish(rules, phi, elected, zc, ze, actions, out):  # pragma: no cover
+    rot = 0.0
+    trans = 0.0
+    for s in range(rules.shape[0]):
+        u = elected[s]
+        if u >= 0:
+            zc[rules[s]] += phi[s]  # (18)
+            ze[rules[s], u] += phi[s]  # (19)
+            rot += phi[s] * actions[u, 0]  # (4)
+            trans += phi[s] * actions[u, 1]
+    out[0] = rot
+    out[1] = trans
+
+
+@njit(cache=True)
+def nb_begin(
+    x, peaks, offsets, strides, v, q, counts, zc, ze, rules, phi, elected, scal, out,
+    psi, P, rho_tab, actions,
+):  # fmt: skip  # pragma: no cover - compiled
+    """numba twin of :func:`ref_begin`."""
+    fire_kernel(x, peaks, offsets, strides, rules, phi)
+    scal[0] = _nb_value(rules, phi, v)  # (1)
+    zc[:] = 0.0
+    ze[:, :] = 0.0
+    _nb_elect(rules, phi, elected, q, counts, psi, P[4], rho_tab)
+    _nb_finish(rules, phi, elected, zc, ze, actions, out)
+
+
+@njit(cache=True)
+def nb_step(
+    x, reward, terminal, episode_end, peaks, offsets, strides,
+    v, q, beta, dbar, counts, zc, ze, rules, phi, elected, rules2, phi2, zc_tmp, scal, out,
+    psi, P, rho_tab, actions,
+):  # fmt: skip  # pragma: no cover - compiled
+    """numba twin of :func:`ref_step`."""
+    n_rules = v.shape[0]
+    n_act = q.shape[1]
+    n_slots = rules.shape[0]
+    if terminal:
+        for s in range(n_slots):
+            phi2[s] = 0.0
+            rules2[s] = rules[s]
+        v_next = 0.0
+    else:
+        fire_kernel(x, peaks, offsets, strides, rules2, phi2)
+        v_next = _nb_value(rules2, phi2, v)  # (10)
+    for i in range(n_rules):
+        zc_tmp[i] = zc[i]
+    for s in range(n_slots):
+        zc_tmp[rules2[s]] -= P[3] * phi2[s]  # (11)
+    eps = reward + P[0] * v_next - scal[0]  # (2)/(12)
+    if P[13] > 0.0:  # (13)
+        for i in range(n_rules):
+            delta = eps * zc_tmp[i]
+            sign = dbar[i] * delta
+            b = beta[i]
+            if sign > 0.0:
+                b = beta[i] + P[5]
+            if sign < 0.0:
+                b = beta[i] * P[6]
+            beta[i] = min(max(b, P[9]), P[10])
+            dbar[i] = P[8] * delta + P[7] * dbar[i]
+    for i in range(n_rules):
+        v[i] += eps * beta[i] * zc_tmp[i]  # (14)
+    ae = P[12] * eps
+    for i in range(n_rules):
+        if zc[i] != 0.0 or ae == 0.0:
+            for u in range(n_act):
+                q[i, u] += ae * ze[i, u]  # (15)
+        else:
+            for u in range(n_act):
+                if ze[i, u] != 0.0:
+                    q[i, u] += ae * ze[i, u]
+    scal[1] = eps
+    if episode_end:
+        return
+    for s in range(n_slots):
+        rules[s] = rules2[s]
+        phi[s] = phi2[s]
+    scal[0] = _nb_value(rules, phi, v)  # (16)
+    floor = P[11]
+    for i in range(n_rules):
+        z = zc[i] * P[1]  # (18), decay
+        zc[i] = z if abs(z) >= floor else 0.0
+        for u in range(n_act):
+            z = ze[i, u] * P[2]  # (19), decay
+            ze[i, u] = z if abs(z) >= floor else 0.0
+    _nb_elect(rules, phi, elected, q, counts, psi, P[4], rho_tab)  # (17)
+    _nb_finish(rules, phi, elected, zc, ze, actions, out)  # (18), (19), (4)
+
+
+@njit(cache=True)
+def nb_act(
+    x, peaks, offsets, strides, q, counts, rules, phi, elected, out, psi, s_p, rho_tab,
+    actions, deterministic,
+):  # fmt: skip  # pragma: no cover - compiled
+    """The policy alone: elect (greedy if ``deterministic``) and infer (4); no learning."""
+    fire_kernel(x, peaks, offsets, strides, rules, phi)
+    n_act = q.shape[1]
+    horizon = rho_tab.shape[0]
+    rot = 0.0
+    trans = 0.0
+    for s in range(rules.shape[0]):
+        if phi[s] <= 0.0:
+            elected[s] = -1
+            continue
+        i = rules[s]
+        s_f = 0.0
+        if not deterministic:
+            qmax = q[i, 0]
+            qmin = q[i, 0]
+            pmax = psi[s, 0]
+            for u in range(1, n_act):
+                qmax = max(qmax, q[i, u])
+                qmin = min(qmin, q[i, u])
+                pmax = max(pmax, psi[s, u])
+            s_f = 1.0 if qmax == qmin else s_p * (qmax - qmin) / pmax  # (21)
+        best = -1
+        best_score = -np.inf
+        for u in range(n_act):
+            score = q[i, u]
+            if not deterministic:
+                n = counts[i, u]
+                score = score + s_f * psi[s, u] + (rho_tab[n] if n < horizon else 0.0)  # (20)
+            if score > best_score:
+                best_score = score
+                best = u
+        elected[s] = best
+        rot += phi[s] * actions[best, 0]  # (4)
+        trans += phi[s] * actions[best, 1]
+    out[0] = rot
+    out[1] = trans
+
+
+# --- the agent ------------------------------------------------------------------------------
+
+
+class _PsiStream:
+    """Exp(1) exploration vectors of shape (S, J), drawn from a Generator in blocks."""
+
+    def __init__(self, rng: np.random.Generator, n_slots: int, n_actions: int) -> None:
+        self.rng = rng
+        self.shape = (n_slots, n_actions)
+        self.block = max(1, PSI_BLOCK_NUMBERS // (n_slots * n_actions))
+        self.buffer = np.zeros((0, n_slots, n_actions))
+        self.index = 0
+
+    def next(self) -> np.ndarray:
+        if self.index >= len(self.buffer):
+            self.buffer = self.rng.standard_exponential(size=(self.block, *self.shape))
+            self.index = 0
+        psi = self.buffer[self.index]
+        self.index += 1
+        return psi
+
+
+class FACLFileError(ValueError):
+    """A file that is not a FACL model, is corrupt, or was made for another env."""
+
+
+Callback = Callable[[dict[str, Any], dict[str, Any]], Any]
+
+
+class FACL:
+    """The FACL agent of the paper, with Stable-Baselines3's ``learn/predict/save/load``.
+
+    Args:
+        env: a facl-nav env (``gym.make("facl_nav/...-v0", action_type="continuous")``,
+            wrappers allowed): its ``unwrapped.task`` chooses the fuzzy system, the action
+            set and the parameter preset. May be None only through :meth:`load`.
+        seed: seeds the agent's Generator (exploration) and the env's first reset.
+        fis: a :class:`~facl_nav.agents.fis.GridFIS` to use instead of the behaviour's, or a
+            dict of peak overrides for :func:`~facl_nav.agents.fis.make_fis`.
+        fast: use the numba kernel (True) or the plain-numpy reference (False).
+        **params: any :class:`FACLParams` field, overriding the preset (unknown: TypeError).
+
+    Attributes:
+        num_timesteps: environment steps learned from so far.
+        episodes: one dict per finished training episode: ``r`` return, ``l`` length,
+            ``t`` num_timesteps at its end, ``is_success``, ``collision``.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env | None,
+        seed: int | None = None,
+        fis: GridFIS | dict[str, Any] | None = None,
+        fast: bool = True,
+        **params: Any,
+    ) -> None:
+        spec = _env_spec(env)
+        self._setup(spec, seed, fis, fast, params)
+        self.env = env
+
+    # --- construction --------------------------------------------------------------------
+    def _setup(
+        self,
+        spec: dict[str, Any],
+        seed: int | None,
+        fis: GridFIS | dict[str, Any] | None,
+        fast: bool,
+        params: dict[str, Any],
+    ) -> None:
+        self.task_name: str = spec["task"]
+        self.env_id: str | None = spec["env_id"]
+        self.observation_names: tuple[str, ...] = tuple(spec["observation_names"])
+        self.params = preset(self.task_name, **params)
+        if isinstance(fis, GridFIS):
+            self.fis = fis
+        elif fis is None or isinstance(fis, dict):
+            self.fis = make_fis(self.task_name, fis)
+        else:
+            raise TypeError(f"fis must be a GridFIS, a dict of peaks or None, got {type(fis)}")
+        missing = [n for n in self.fis.input_names if n not in self.observation_names]
+        if missing:
+            raise ValueError(
+                f"the fuzzy inputs {missing} are not in the observation {self.observation_names}"
+            )
+        self.obs_index = np.array(
+            [self.observation_names.index(n) for n in self.fis.input_names], dtype=np.int64
+        )
+        self._identity_obs = bool(
+            np.array_equal(self.obs_index, np.arange(len(self.observation_names)))
+        )
+        self.rotations = tuple(float(r) for r in spec["rotations"])
+        self.translations = None if spec["translations"] is None else tuple(spec["translations"])
+        self.actions = _action_table(self.rotations, self.translations)
+        self.action_dim = 1 if self.translations is None else 2
+        self.seed = seed
+        self.fast = bool(fast)
+        self.rng = np.random.default_rng(seed)
+        self._psi = _PsiStream(self.rng, self.fis.n_slots, len(self.actions))
+        self._P = self.params.kernel_vector()
+        self._rho_tab = directed_table(self.params.theta, self.params.directed)
+        self.arrays = _Arrays.zeros(
+            self.fis.n_rules, len(self.actions), self.fis.n_slots, self.params.beta0
+        )
+        self.num_timesteps = 0
+        self.episodes: list[dict[str, Any]] = []
+        self._env_seeded = False
+        self._in_episode = False
+
+    @property
+    def n_rules(self) -> int:
+        """Number of rules N."""
+        return self.fis.n_rules
+
+    @property
+    def n_actions(self) -> int:
+        """Number of discrete actions J per rule."""
+        return len(self.actions)
+
+    def get_env(self) -> gym.Env | None:
+        """The env the agent learns on."""
+        return self.env
+
+    def set_env(self, env: gym.Env) -> None:
+        """Use another env of the same behaviour and observation layout."""
+        spec = _env_spec(env)
+        _check_compatible(spec, self.task_name, self.observation_names, "this agent")
+        self.env = env
+        self._env_seeded = False
+        self._in_episode = False
+
+    # --- one step, the building blocks of learn() ------------------------------------------
+    def _inputs(self, obs: Any) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float64)
+        if x.shape != (len(self.observation_names),):
+            raise ValueError(
+                f"expected an observation of shape ({len(self.observation_names)},)"
+                f" {self.observation_names}, got {x.shape}"
+            )
+        return x if self._identity_obs else x[self.obs_index]
+
+    def _to_action(self, out: np.ndarray) -> np.ndarray:
+        """Global command (deg/s, mm/s) to the env's Box action (Task.command_to_action)."""
+        a = np.empty(self.action_dim, dtype=np.float32)
+        a[0] = min(max(out[0] / self.rotations[-1], -1.0), 1.0)
+        if self.action_dim == 2:
+            a[1] = min(max(2.0 * out[1] / self.translations[-1] - 1.0, -1.0), 1.0)
+        return a
+
+    def begin(self, obs: Any) -> np.ndarray:
+        """Start an episode at ``obs``; returns the first action to execute."""
+        x = self._inputs(obs)
+        a = self.arrays
+        psi = self._psi.next()
+        if self.fast:
+            f = self.fis
+            nb_begin(
+                x, f.peaks_flat, f.offsets, f.strides, a.v, a.q, a.counts, a.zc, a.ze,
+                a.rules, a.phi, a.elected, a.scal, a.out, psi, self._P, self._rho_tab,
+                self.actions,
+            )  # fmt: skip
+        else:
+            ref_begin(self.fis, a, x, psi, self._P, self._rho_tab, self.actions)
+        self._in_episode = True
+        return self._to_action(a.out)
+
+    def step(
+        self, reward: float, next_obs: Any, terminated: bool, truncated: bool
+    ) -> np.ndarray | None:
+        """Learn from the last action's outcome; returns the next action, or None at the end
+        of an episode (``terminated`` cuts the bootstrap, ``truncated`` does not)."""
+        if not self._in_episode:
+            raise RuntimeError("call begin(obs) before step()")
+        x = self._inputs(next_obs)
+        end = bool(terminated or truncated)
+        a = self.arrays
+        psi = self._psi.next()
+        if self.fast:
+            f = self.fis
+            nb_step(
+                x, float(reward), bool(terminated), end, f.peaks_flat, f.offsets, f.strides,
+                a.v, a.q, a.beta, a.dbar, a.counts, a.zc, a.ze, a.rules, a.phi, a.elected,
+                a.rules2, a.phi2, a.zc_tmp, a.scal, a.out, psi, self._P, self._rho_tab,
+                self.actions,
+            )  # fmt: skip
+        else:
+            ref_step(
+                self.fis, a, x, float(reward), bool(terminated), end, psi, self._P,
+                self._rho_tab, self.actions,
+            )  # fmt: skip
+        if end:
+            self._in_episode = False
+            return None
+        return self._to_action(a.out)
+
+    @property
+    def last_td_error(self) -> float:
+        """The TD error (12) of the last step."""
+        return float(self.arrays.scal[1])
+
+    @property
+    def last_command(self) -> tuple[float, float]:
+        """The last global command (4): rotation (deg/s), translation (mm/s; 0 when the
+        env's frontal law sets it)."""
+        return float(self.arrays.out[0]), float(self.arrays.out[1])
+
+    # --- SB3 protocol ---------------------------------------------------------------------
+    def learn(
+        self,
+        total_timesteps: int,
+        callback: Callback | None = None,
+        progress_bar: bool = False,
+    ) -> FACL:
+        """Learn for ``total_timesteps`` env steps on :attr:`env`; returns self.
+
+        ``callback(locals_, globals_)`` is called after every step (SB3's callable form);
+        returning False stops training. ``locals_`` holds ``self``, ``obs``, ``reward``,
+        ``terminated``, ``truncated``, ``info`` and ``action``. Each call starts a new
+        episode; the first reset of the env uses the agent's seed.
+        """
+        if self.env is None:
+            raise RuntimeError("this agent has no env: pass one to FACL.load or set_env")
+        total = int(total_timesteps)
+        if total < 0:
+            raise ValueError(f"total_timesteps must be >= 0, got {total_timesteps}")
+        env = self.env
+        bar = None
+        if progress_bar:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=total, unit="step", desc=f"FACL {self.env_id or self.task_name}")
+        seed = None if self._env_seeded else self.seed
+        obs, info = env.reset(seed=seed)
+        self._env_seeded = True
+        action = self.begin(obs)
+        ep_return, ep_len = 0.0, 0
+        shown = 0
+        try:
+            for t in range(total):
+                obs, reward, terminated, truncated, info = env.step(action)
+                self.num_timesteps += 1
+                ep_return += float(reward)
+                ep_len += 1
+                action = self.step(reward, obs, terminated, truncated)
+                if action is None:
+                    self.episodes.append(
+                        {
+                            "r": ep_return,
+                            "l": ep_len,
+                            "t": self.num_timesteps,
+                            "is_success": bool(info.get("is_success", False)),
+                            "collision": bool(info.get("collision", False)),
+                        }
+                    )
+                if callback is not None and callback(locals(), globals()) is False:
+                    break
+                if action is None:
+                    ep_return, ep_len = 0.0, 0
+                    if t + 1 < total:
+                        obs, info = env.reset()
+                        action = self.begin(obs)
+                if bar is not None and (t + 1 - shown >= 1000 or t + 1 == total):
+                    bar.update(t + 1 - shown)
+                    shown = t + 1
+        finally:
+            if bar is not None:
+                bar.close()
+            self._in_episode = False
+        return self
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:
+        """The action for one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``.
+
+        ``deterministic=True`` elects the best-quality action of each rule; otherwise the
+        election adds the exploration terms (21)-(24) (counts are read, not changed). Returns
+        ``(action, state)`` with action ``(act_dim,)`` or ``(n, act_dim)`` float32 and
+        ``state`` passed through (FACL has no recurrent state). Nothing is learned.
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        dim = len(self.observation_names)
+        single = obs.ndim == 1
+        batch = obs.reshape(1, -1) if single else obs
+        if batch.ndim != 2 or batch.shape[1] != dim:
+            raise ValueError(
+                f"expected an observation of shape ({dim},) or (n, {dim}), got {obs.shape}"
+            )
+        if not np.all(np.isfinite(batch)):
+            raise ValueError("the observation has a NaN or infinite entry")
+        f, a = self.fis, self.arrays
+        rules = np.zeros(f.n_slots, dtype=np.int64)
+        phi = np.zeros(f.n_slots)
+        elected = np.zeros(f.n_slots, dtype=np.int64)
+        out = np.zeros(2)
+        actions = np.empty((len(batch), self.action_dim), dtype=np.float32)
+        for k, row in enumerate(batch):
+            x = row[self.obs_index]
+            psi = None if deterministic else self.rng.standard_exponential(size=self._psi.shape)
+            if psi is None:
+                psi = np.ones(self._psi.shape)
+            nb_act(
+                x, f.peaks_flat, f.offsets, f.strides, a.q, a.counts, rules, phi, elected,
+                out, psi, self.params.s_p, self._rho_tab, self.actions, bool(deterministic),
+            )  # fmt: skip
+            actions[k] = self._to_action(out)
+        return (actions[0] if single else actions), state
+
+    def value(self, observation: Any) -> float:
+        """The critic's value (1) of one observation."""
+        rules, phi = self.fis.fire(self._inputs(observation))
+        return _ref_value(rules, phi, self.arrays.v)
+
+    def greedy_actions(self) -> np.ndarray:
+        """The best-quality action index of every rule (N,)."""
+        return np.argmax(self.arrays.q, axis=1)
+
+    # --- persistence ----------------------------------------------------------------------
+    def _meta(self) -> dict[str, Any]:
+        return {
+            "format": "facl-nav FACL model",
+            "format_version": FORMAT_VERSION,
+            "task": self.task_name,
+            "env_id": self.env_id,
+            "observation_names": list(self.observation_names),
+            "rotations": list(self.rotations),
+            "translations": None if self.translations is None else list(self.translations),
+            "fis": self.fis.to_dict(),
+            "params": asdict(self.params),
+            "seed": self.seed,
+            "fast": self.fast,
+            "num_timesteps": self.num_timesteps,
+            "episodes": len(self.episodes),
+            "rng_state": self.rng.bit_generator.state,
+            "psi_index": self._psi.index,
+            "env_seeded": self._env_seeded,
+            "saved_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Save to ``path`` (``.npz`` appended if missing): numpy arrays and a JSON header,
+        no pickle. Returns the path written."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {name: getattr(self.arrays, name) for name in _Arrays.SAVED}
+        arrays["psi_buffer"] = self._psi.buffer
+        arrays["meta"] = np.array(json.dumps(self._meta()))
+        with open(path, "wb") as fh:
+            np.savez(fh, **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path, env: gym.Env | None = None, **kwargs: Any) -> FACL:
+        """Load a model saved by :meth:`save`; ``env`` (optional) must be of the same
+        behaviour and observation layout. ``kwargs`` may only be ``fast``.
+
+        Raises :class:`FACLFileError` for a missing, corrupt or foreign file, or an env
+        the model was not made for.
+        """
+        unknown = set(kwargs) - {"fast"}
+        if unknown:
+            raise TypeError(f"FACL.load takes only 'fast' as a keyword, got {sorted(unknown)}")
+        path = Path(path)
+        if not path.exists() and path.with_name(path.name + ".npz").exists():
+            path = path.with_name(path.name + ".npz")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                content = {k: data[k] for k in data.files}
+            meta = json.loads(str(content.pop("meta")))
+        except FileNotFoundError:
+            raise FACLFileError(f"no FACL model at {path}") from None
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
+            raise FACLFileError(f"{path} is not a readable FACL model: {exc}") from exc
+        if not isinstance(meta, dict) or meta.get("format") != "facl-nav FACL model":
+            raise FACLFileError(f"{path} is not a FACL model file")
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise FACLFileError(
+                f"{path} has model format {meta.get('format_version')};"
+                f" this version reads {FORMAT_VERSION}"
+            )
+        if env is not None:
+            _check_compatible(_env_spec(env), meta["task"], meta["observation_names"], str(path))
+        spec = {
+            "task": meta["task"],
+            "env_id": meta["env_id"],
+            "observation_names": meta["observation_names"],
+            "rotations": meta["rotations"],
+            "translations": meta["translations"],
+        }
+        agent = cls.__new__(cls)
+        try:
+            agent._setup(
+                spec,
+                meta["seed"],
+                GridFIS.from_dict(meta["fis"]),
+                kwargs.get("fast", meta.get("fast", True)),
+                meta["params"],
+            )
+            for name in _Arrays.SAVED:
+                ref = getattr(agent.arrays, name)
+                arr = content[name]
+                if arr.shape != ref.shape or arr.dtype != ref.dtype:
+                    raise FACLFileError(
+                        f"{path}: array {name!r} has shape {arr.shape} {arr.dtype},"
+                        f" expected {ref.shape} {ref.dtype}"
+                    )
+                ref[...] = arr
+            psi = content["psi_buffer"]
+            if psi.ndim != 3 or psi.shape[1:] != agent._psi.shape:
+                raise FACLFileError(f"{path}: psi buffer has shape {psi.shape}")
+            agent._psi.buffer = psi.astype(np.float64)
+            agent._psi.index = int(meta["psi_index"])
+            agent.rng.bit_generator.state = meta["rng_state"]
+            agent.num_timesteps = int(meta["num_timesteps"])
+            agent._env_seeded = bool(meta.get("env_seeded", False))
+        except FACLFileError:
+            raise
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FACLFileError(f"{path} is a damaged FACL model: {exc!r}") from exc
+        agent.env = env
+        return agent
+
+    def __repr__(self) -> str:
+        return (
+            f"FACL({self.task_name}, {self.fis.n_rules} rules x {self.n_actions} actions,"
+            f" {self.num_timesteps} steps, fast={self.fast})"
+        )
+
+
+def _action_table(rotations: tuple[float, ...], translations: tuple[float, ...] | None):
+    """(J, 2) array of (rotation deg/s, translation mm/s); translation 0 with the frontal
+    law. Goal seeking: index 3 * i_rot + i_trans, as Task.discrete_command."""
+    if translations is None:
+        return np.array([[r, 0.0] for r in rotations], dtype=np.float64)
+    return np.array([[r, t] for r in rotations for t in translations], dtype=np.float64)
+
+
+def _env_spec(env: gym.Env | None) -> dict[str, Any]:
+    """What FACL needs to know of a facl-nav env; clear errors for anything else."""
+    from facl_nav.envs.tasks import Task
+
+    if env is None:
+        raise TypeError("FACL needs an env; use FACL.load(path) to use a model without one")
+    task = getattr(getattr(env, "unwrapped", None), "task", None)
+    if not isinstance(task, Task):
+        raise TypeError(
+            "FACL works on facl-nav envs (env.unwrapped.task is a facl_nav Task), got"
+            f" {type(getattr(env, 'unwrapped', env)).__name__}"
+        )
+    if not isinstance(env.action_space, gym.spaces.Box):
+        raise TypeError(
+            "FACL outputs the continuous global action (4): make the env with"
+            f" action_type='continuous' (its action space is {env.action_space})"
+        )
+    obs_space = env.observation_space
+    names = task.observation_names
+    if not isinstance(obs_space, gym.spaces.Box) or obs_space.shape != (len(names),):
+        raise TypeError(
+            f"FACL reads the task's observation {names}; the env's observation space is"
+            f" {obs_space} (an observation wrapper changed it?)"
+        )
+    spec = getattr(env, "spec", None) or getattr(env.unwrapped, "spec", None)
+    return {
+        "task": task.name,
+        "env_id": getattr(spec, "id", None),
+        "observation_names": names,
+        "rotations": task.rotations_deg_s,
+        "translations": task.translations_mm_s,
+    }
+
+
+def _check_compatible(spec: dict[str, Any], task: str, names: Any, what: str) -> None:
+    if spec["task"] != task or tuple(spec["observation_names"]) != tuple(names):
+        raise FACLFileError(
+            f"{what} was made for the {task!r} behaviour with observation {tuple(names)};"
+            f" the env is {spec['task']!r} with {tuple(spec['observation_names'])}"
+        )
+
+
+def replace_params(params: FACLParams, **changes: Any) -> FACLParams:
+    """A copy of ``params`` with some fields changed (validated)."""
+    return replace(params, **changes)
