@@ -172,9 +172,7 @@ def preset(task: str, **overrides: Any) -> FACLParams:
         raise ValueError(f"unknown task {task!r}; allowed: {', '.join(PRESETS)}")
     unknown = sorted(set(overrides) - set(PARAM_NAMES))
     if unknown:
-        raise TypeError(
-            f"unknown FACL parameter(s) {unknown}; allowed: {', '.join(PARAM_NAMES)}"
-        )
+        raise TypeError(f"unknown FACL parameter(s) {unknown}; allowed: {', '.join(PARAM_NAMES)}")
     return FACLParams(**{**PRESETS[task], **overrides})
 
 
@@ -460,13 +458,9 @@ def nb_step(
         v[i] += eps * beta[i] * zc_tmp[i]  # (14)
     ae = P[12] * eps
     for i in range(n_rules):
-        if zc[i] != 0.0 or ae == 0.0:
-            for u in range(n_act):
+        for u in range(n_act):
+            if ze[i, u] != 0.0:
                 q[i, u] += ae * ze[i, u]  # (15)
-        else:
-            for u in range(n_act):
-                if ze[i, u] != 0.0:
-                    q[i, u] += ae * ze[i, u]
     scal[1] = eps
     if episode_end:
         return
@@ -622,6 +616,8 @@ class FACL:
         self.translations = None if spec["translations"] is None else tuple(spec["translations"])
         self.actions = _action_table(self.rotations, self.translations)
         self.action_dim = 1 if self.translations is None else 2
+        self._rot_max = max(self.rotations)
+        self._trans_max = None if self.translations is None else max(self.translations)
         self.seed = seed
         self.fast = bool(fast)
         self.rng = np.random.default_rng(seed)
@@ -671,9 +667,9 @@ class FACL:
     def _to_action(self, out: np.ndarray) -> np.ndarray:
         """Global command (deg/s, mm/s) to the env's Box action (Task.command_to_action)."""
         a = np.empty(self.action_dim, dtype=np.float32)
-        a[0] = min(max(out[0] / self.rotations[-1], -1.0), 1.0)
+        a[0] = min(max(out[0] / self._rot_max, -1.0), 1.0)
         if self.action_dim == 2:
-            a[1] = min(max(2.0 * out[1] / self.translations[-1] - 1.0, -1.0), 1.0)
+            a[1] = min(max(2.0 * out[1] / self._trans_max - 1.0, -1.0), 1.0)
         return a
 
     def begin(self, obs: Any) -> np.ndarray:
