@@ -77,8 +77,10 @@ def test_moves_only_when_enabled_with_acceleration_limits() -> None:
 def test_sip_encodes_pose_and_sonar_with_p2dx_factors() -> None:
     model = RobotModel("open_field", start=(2.0, 2.0, 0.0), sonars_per_sip=8)
     opened(model)
-    model.receive(encode_command(Command.ENABLE, 1) + encode_command(Command.VEL, 200), now=0)
     odo = Odometry(P2DX)
+    model.tick(now=0.0)
+    odo.update(sips(model)[0])  # the origin, at rest
+    model.receive(encode_command(Command.ENABLE, 1) + encode_command(Command.VEL, 200), now=0)
     for k in range(1, 16):
         model.tick(now=0.1 * k)
         model.receive(encode_command(Command.PULSE), now=0.1 * k)
@@ -99,8 +101,10 @@ def test_driving_backwards_wraps_the_15_bit_position() -> None:
     model = RobotModel("open_field", start=(5.0, 5.0, 0.0))
     opened(model)
     model.receive(encode_command(Command.SETO) + encode_command(Command.ENABLE, 1), now=0)
-    model.receive(encode_command(Command.VEL, -300), now=0)
     odo = Odometry(P2DX)
+    model.tick(now=0.0)
+    odo.update(sips(model)[0])  # the origin, at rest
+    model.receive(encode_command(Command.VEL, -300), now=0)
     raws = []
     for k in range(1, 15):
         model.tick(now=0.1 * k)
@@ -121,7 +125,7 @@ def test_watchdog_stops_and_next_packet_resumes() -> None:
         t += 0.1
         model.tick(now=t)
     assert model.velocity[0] == pytest.approx(0.3)
-    for _ in range(10):  # silence past 2 s
+    for _ in range(15):  # silence past 2 s
         t += 0.1
         model.tick(now=t)
     assert model.watchdog_tripped and model.velocity[0] == 0.0

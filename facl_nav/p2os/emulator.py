@@ -346,7 +346,7 @@ class RobotModel:
 
 def _approach(value: float, target: float, step: float) -> float:
     """Move ``value`` towards ``target`` by at most ``step``."""
-    if abs(target - value) <= step:
+    if abs(target - value) <= step + 1e-12:
         return target
     return value + math.copysign(step, target - value)
 
