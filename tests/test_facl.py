@@ -1,0 +1,343 @@
+"""FACL: one step worked by hand, the exploration, TD(lambda), the two paths, the API."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import facl_nav  # noqa: F401  (registers the env ids)
+from facl_nav.agents.facl import (
+    FACL,
+    FACLFileError,
+    FACLParams,
+    _Arrays,
+    directed_table,
+    nb_begin,
+    nb_step,
+    random_exploration,
+    ref_begin,
+    ref_step,
+)
+from facl_nav.agents.fis import GridFIS, Partition
+
+GOAL = "facl_nav/GoalSeeking-v0"
+AVOID = "facl_nav/ObstacleAvoidance-v0"
+FUSED = "facl_nav/FusedNavigation-v0"
+
+
+# --- a 2-rule system worked by hand ---------------------------------------------------------
+
+TWO_RULES = GridFIS([Partition("x", (0.0, 1.0), ("low", "high"))])
+ACTIONS = np.array([[-10.0, 0.0], [10.0, 0.0]])  # two rotations (deg/s)
+HAND = FACLParams(
+    gamma=0.9, lam=0.5, lam_actor=0.5, rho=0.5, s_p=0.1, theta=0.0, beta0=0.1,
+    beta_min=0.01, beta_max=1.0, dbd_kappa=0.01, dbd_decrease=0.2, dbd_average=0.7,
+    directed=False, trace_floor=0.0,
+)  # fmt: skip
+
+
+def _fresh() -> _Arrays:
+    return _Arrays.zeros(2, 2, 2, HAND.beta0)
+
+
+def _begin(fast: bool, a: _Arrays, x: float, psi: np.ndarray) -> None:
+    P, tab, f = HAND.kernel_vector(), directed_table(0.0, False), TWO_RULES
+    if fast:
+        nb_begin(np.array([x]), f.peaks_flat, f.offsets, f.strides, a.v, a.q, a.counts, a.zc,
+                 a.ze, a.rules, a.phi, a.elected, a.scal, a.out, psi, P, tab, ACTIONS)  # fmt: skip
+    else:
+        ref_begin(f, a, np.array([x]), psi, P, tab, ACTIONS)
+
+
+def _step(fast: bool, a: _Arrays, x: float, r: float, psi: np.ndarray, term=False, end=False):
+    P, tab, f = HAND.kernel_vector(), directed_table(0.0, False), TWO_RULES
+    if fast:
+        nb_step(np.array([x]), r, term, end, f.peaks_flat, f.offsets, f.strides, a.v, a.q,
+                a.beta, a.dbar, a.counts, a.zc, a.ze, a.rules, a.phi, a.elected, a.rules2,
+                a.phi2, a.zc_tmp, a.scal, a.out, psi, P, tab, ACTIONS)  # fmt: skip
+    else:
+        ref_step(f, a, np.array([x]), r, term, end, psi, P, tab, ACTIONS)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_one_step_on_a_two_rule_system_worked_by_hand(fast: bool) -> None:
+    a = _fresh()
+    # S_0: x = 0.25 -> phi = (0.75, 0.25). All qualities 0, so s_f = 1 and eta = psi:
+    # rule 0 elects action 1 (+10 deg/s), rule 1 elects action 0 (-10 deg/s).
+    _begin(fast, a, 0.25, np.array([[1.0, 2.0], [3.0, 1.0]]))
+    assert a.elected.tolist() == [1, 0]
+    assert a.out[0] == pytest.approx(0.75 * 10 - 0.25 * 10)  # (4): 5 deg/s
+    np.testing.assert_allclose(a.zc, [0.75, 0.25])  # (18) from an empty trace
+    np.testing.assert_allclose(a.ze, [[0, 0.75], [0.25, 0]])  # (19)
+    assert a.scal[0] == 0.0  # (1) with v = 0
+
+    # S_1: x = 0.5 -> phi' = (0.5, 0.5), reward 1.
+    _step(fast, a, 0.5, 1.0, np.ones((2, 2)))
+    # (10) V_t(S_1) = 0; (12) eps = 1 + 0.9 * 0 - 0 = 1
+    assert a.scal[1] == pytest.approx(1.0)
+    # (11) phibar - gamma rho phi' = (0.75 - 0.225, 0.25 - 0.225) = (0.525, 0.025)
+    # (13) deltabar was 0: rates unchanged; deltabar = 0.3 * delta
+    np.testing.assert_allclose(a.beta, [0.1, 0.1])
+    np.testing.assert_allclose(a.dbar, [0.3 * 0.525, 0.3 * 0.025])
+    # (14) v = 0.1 * 1 * (0.525, 0.025); (15) q = e
+    np.testing.assert_allclose(a.v, [0.0525, 0.0025])
+    np.testing.assert_allclose(a.q, [[0, 0.75], [0.25, 0]])
+    # (16) V_{t+1}(S_1) = 0.5 * 0.0525 + 0.5 * 0.0025
+    assert a.scal[0] == pytest.approx(0.0275)
+    # (20)-(22) with psi = 1: rule 0 scores (0.075, 0.825) -> 1; rule 1 (0.275, 0.025) -> 0
+    assert a.elected.tolist() == [1, 0]
+    # (18)/(19): decay by gamma lambda = 0.45 from the *uncorrected* trace, add phi'
+    np.testing.assert_allclose(a.zc, [0.45 * 0.75 + 0.5, 0.45 * 0.25 + 0.5])
+    np.testing.assert_allclose(a.ze, [[0, 0.45 * 0.75 + 0.5], [0.45 * 0.25 + 0.5, 0]])
+    assert a.out[0] == pytest.approx(0.0)
+
+    # S_2: x = 0.5 again, reward -1: the rates' sign test (13) flips to a decrease.
+    zc, dbar, v = a.zc.copy(), a.dbar.copy(), a.v.copy()
+    _step(fast, a, 0.5, -1.0, np.ones((2, 2)))
+    eps = -1.0 + 0.9 * 0.0275 - 0.0275
+    assert a.scal[1] == pytest.approx(eps)
+    corrected = zc - 0.45 * 0.5
+    delta = eps * corrected
+    assert np.all(dbar * delta < 0)
+    np.testing.assert_allclose(a.beta, [0.08, 0.08])  # beta (1 - 0.2)
+    np.testing.assert_allclose(a.dbar, 0.3 * delta + 0.7 * dbar)
+    np.testing.assert_allclose(a.v, v + eps * 0.08 * corrected)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_terminal_cuts_the_bootstrap_and_truncation_does_not(fast: bool) -> None:
+    for terminal, expected_bootstrap in ((True, 0.0), (False, 1.0)):
+        a = _fresh()
+        a.v[:] = [2.0, 2.0]  # V = 2 everywhere
+        _begin(fast, a, 0.25, np.ones((2, 2)))
+        _step(fast, a, 0.75, 0.5, np.ones((2, 2)), term=terminal, end=True)
+        assert a.scal[1] == pytest.approx(0.5 + 0.9 * 2.0 * expected_bootstrap - 2.0)
+
+
+def test_increasing_rate_and_bounds() -> None:
+    a = _fresh()
+    _begin(False, a, 0.25, np.ones((2, 2)))
+    for _ in range(200):  # the same positive surprise again and again: rates climb
+        _step(False, a, 0.25, 5.0, np.ones((2, 2)))
+    assert np.all(a.beta <= HAND.beta_max) and a.beta.max() == pytest.approx(HAND.beta_max)
+
+
+# --- exploration --------------------------------------------------------------------------
+
+
+def test_largest_noise_is_s_p_times_the_spread_of_the_qualities() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        q = rng.normal(size=7) * rng.uniform(0.1, 10)
+        psi = rng.standard_exponential(7)
+        s_p = rng.uniform(0.05, 1.0)
+        eta = random_exploration(q, psi, s_p)
+        assert eta.max() == pytest.approx(s_p * (q.max() - q.min()), rel=1e-12)
+        assert np.argmax(eta) == np.argmax(psi)
+    psi = rng.standard_exponential(5)
+    np.testing.assert_array_equal(random_exploration(np.zeros(5), psi, 0.3), psi)
+
+
+def test_directed_term_prefers_untried_actions() -> None:
+    env = gym.make(AVOID)
+    agent = FACL(env, seed=0, s_p=0.0)  # directed exploration only
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):  # the same state five times: each of the 5 actions once
+        agent.begin(obs)
+    rules = agent.arrays.rules[agent.arrays.phi > 0]
+    assert np.all(agent.arrays.counts[rules] == 1)
+    np.testing.assert_allclose(directed_table(50.0)[:3], 50.0 / np.exp([0, 1, 2]))
+
+
+# --- TD(lambda), the executed action ----------------------------------------------------
+
+
+def test_rho_zero_is_plain_td_lambda() -> None:
+    fis = GridFIS([Partition("a", (0, 1, 2), "lmh"), Partition("b", (0, 3), "nf")])
+    rng = np.random.default_rng(3)
+    xs = rng.uniform(-0.5, 3.5, size=(300, 2))
+    rewards = rng.normal(size=300)
+
+    def run(rho: float) -> np.ndarray:
+        p = FACLParams(gamma=0.9, lam=0.8, rho=rho, beta0=0.05, delta_bar_delta=False,
+                       trace_floor=0.0)  # fmt: skip
+        P, tab = p.kernel_vector(), directed_table(p.theta, p.directed)
+        a = _Arrays.zeros(fis.n_rules, 2, fis.n_slots, p.beta0)
+        psi = np.ones((fis.n_slots, 2))
+        ref_begin(fis, a, xs[0], psi, P, tab, ACTIONS)
+        for x, r in zip(xs[1:], rewards[1:]):
+            ref_step(fis, a, x, r, False, False, psi, P, tab, ACTIONS)
+        return a.v
+
+    # textbook TD(lambda) with accumulating traces on the normalised truth values
+    w, z = np.zeros(fis.n_rules), np.zeros(fis.n_rules)
+    feats = [fis.truth_values(x) for x in xs]
+    z = feats[0].copy()
+    for t in range(1, len(xs)):
+        td = rewards[t] + 0.9 * w @ feats[t] - w @ feats[t - 1]
+        w = w + 0.05 * td * z
+        z = 0.9 * 0.8 * z + feats[t]
+    np.testing.assert_allclose(run(0.0), w, rtol=1e-10, atol=1e-12)
+    assert not np.allclose(run(0.5), w, atol=1e-3)  # the residual term does change it
+
+
+@pytest.mark.parametrize("env_id", [GOAL, FUSED])
+def test_the_executed_action_is_the_one_whose_qualities_are_updated(env_id: str) -> None:
+    env = gym.make(env_id)
+    agent = FACL(env, seed=4, lam_actor=0.0)
+    obs, _ = env.reset(seed=4)
+    action = agent.begin(obs)
+    a = agent.arrays
+    firing = a.phi > 0
+    rules, phi, elected = a.rules[firing], a.phi[firing], a.elected[firing]
+    rot = float(np.sum(phi * agent.actions[elected, 0]))
+    trans = float(np.sum(phi * agent.actions[elected, 1]))
+    task = env.unwrapped.task
+    np.testing.assert_allclose(action, task.command_to_action(rot, trans), atol=1e-6)
+    q_before = a.q.copy()
+    obs, reward, term, trunc, _ = env.step(action)
+    agent.step(reward, obs, term, trunc)
+    changed = np.argwhere(a.q != q_before)
+    assert sorted(map(tuple, changed.tolist())) == sorted(zip(rules.tolist(), elected.tolist()))
+    eps = agent.last_td_error
+    np.testing.assert_allclose(a.q[rules, elected] - q_before[rules, elected], eps * phi)
+
+
+# --- the two paths, determinism, persistence -------------------------------------------
+
+
+@pytest.mark.parametrize("env_id", [GOAL, FUSED])
+def test_numba_and_numpy_paths_give_identical_runs(env_id: str) -> None:
+    runs = []
+    for fast in (False, True):
+        agent = FACL(gym.make(env_id), seed=7, fast=fast).learn(1500)
+        runs.append(agent)
+    ref, fast = runs
+    for name in _Arrays.SAVED:
+        assert np.array_equal(getattr(ref.arrays, name), getattr(fast.arrays, name)), name
+    assert ref.episodes == fast.episodes
+
+
+def test_same_seed_same_run_and_other_seed_other_run() -> None:
+    a = FACL(gym.make(FUSED), seed=11).learn(1200)
+    b = FACL(gym.make(FUSED), seed=11).learn(1200)
+    c = FACL(gym.make(FUSED), seed=12).learn(1200)
+    assert np.array_equal(a.arrays.q, b.arrays.q) and np.array_equal(a.arrays.v, b.arrays.v)
+    assert not np.array_equal(a.arrays.v, c.arrays.v)
+
+
+def test_save_load_round_trip_is_exact(tmp_path) -> None:
+    agent = FACL(gym.make(GOAL), seed=5).learn(800)
+    path = agent.save(tmp_path / "model")
+    assert path.suffix == ".npz"
+    again = FACL.load(path, env=gym.make(GOAL))
+    for name in _Arrays.SAVED:
+        assert np.array_equal(getattr(agent.arrays, name), getattr(again.arrays, name)), name
+    assert again.params == agent.params and again.num_timesteps == 800
+    obs = np.array([[0.3, 2.0], [-1.0, 5.0], [3.0, 0.2]], dtype=np.float32)
+    np.testing.assert_array_equal(
+        agent.predict(obs, deterministic=True)[0], again.predict(obs, deterministic=True)[0]
+    )
+    # the exploration stream is restored too: continuing gives the same run
+    env1, env2 = gym.make(GOAL), gym.make(GOAL)
+    agent.set_env(env1)
+    agent.learn(300)
+    again.set_env(env2)
+    again.learn(300)
+    assert np.array_equal(agent.arrays.q, again.arrays.q)
+    # without an env it still predicts
+    alone = FACL.load(tmp_path / "model")
+    assert alone.env is None and alone.predict(obs[0], deterministic=True)[0].shape == (2,)
+    with np.load(path, allow_pickle=False) as data:  # no pickle needed anywhere
+        assert json.loads(str(data["meta"]))["task"] == "goal_seeking"
+
+
+def test_load_refuses_foreign_corrupt_and_mismatched_files(tmp_path) -> None:
+    path = FACL(gym.make(GOAL), seed=0).save(tmp_path / "goal.npz")
+    with pytest.raises(FACLFileError, match="goal_seeking"):
+        FACL.load(path, env=gym.make(FUSED))
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(FACLFileError):
+        FACL.load(bad)
+    other = tmp_path / "other.npz"
+    np.savez(other, x=np.zeros(3))
+    with pytest.raises(FACLFileError):
+        FACL.load(other)
+    with pytest.raises(FACLFileError, match="no FACL model"):
+        FACL.load(tmp_path / "missing.npz")
+    # a model whose arrays do not fit its header
+    with np.load(path, allow_pickle=False) as data:
+        content = {k: data[k] for k in data.files}
+    content["q"] = np.zeros((3, 3))
+    broken = tmp_path / "broken.npz"
+    np.savez(broken, **content)
+    with pytest.raises(FACLFileError, match="'q'"):
+        FACL.load(broken)
+
+
+# --- presets, errors, predict ----------------------------------------------------------
+
+
+def test_presets_and_overrides() -> None:
+    goal = FACL(gym.make(GOAL))
+    assert (goal.params.theta, goal.params.lam, goal.params.lam_actor) == (50.0, 0.9, 0.9)
+    assert (goal.params.rho, goal.params.s_p, goal.params.gamma) == (0.5, 0.1, 0.9)
+    fused = FACL(gym.make(FUSED))
+    assert (fused.params.theta, fused.params.s_p, fused.params.rho) == (20.0, 0.9, 0.5)
+    assert fused.n_rules == 216 and fused.n_actions == 5 and goal.n_actions == 21
+    assert FACL(gym.make(FUSED), gamma=0.8, residual=False).params.gamma == 0.8
+    with pytest.raises(TypeError, match="unknown FACL parameter"):
+        FACL(gym.make(GOAL), lamda=0.5)
+    with pytest.raises(ValueError, match="gamma"):
+        FACL(gym.make(GOAL), gamma=1.5)
+
+
+def test_wrong_envs_are_refused() -> None:
+    with pytest.raises(TypeError, match="facl-nav envs"):
+        FACL(gym.make("CartPole-v1"))
+    with pytest.raises(TypeError, match="continuous"):
+        FACL(gym.make(GOAL, action_type="discrete"))
+
+
+def test_predict_single_batch_and_bad_shapes() -> None:
+    env = gym.make(FUSED)
+    agent = FACL(env, seed=0).learn(300)
+    obs, _ = env.reset(seed=1)
+    action, state = agent.predict(obs, deterministic=True)
+    assert action.shape == (1,) and action.dtype == np.float32 and state is None
+    batch = np.stack([obs, obs, obs])
+    actions, _ = agent.predict(batch, deterministic=True)
+    assert actions.shape == (3, 1) and np.all(actions == action)
+    assert env.action_space.contains(action)
+    with pytest.raises(ValueError, match="shape"):
+        agent.predict(obs[:3])
+    with pytest.raises(ValueError, match="NaN"):
+        agent.predict(np.full(6, np.nan))
+    q = agent.arrays.q.copy()
+    agent.predict(batch)  # predicting learns nothing
+    assert np.array_equal(agent.arrays.q, q)
+
+
+def test_sb3_evaluate_policy_runs_on_facl() -> None:
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    env = gym.make(GOAL)
+    agent = FACL(env, seed=0).learn(500)
+    mean, std = evaluate_policy(agent, gym.make(GOAL), n_eval_episodes=2, deterministic=True)
+    assert np.isfinite(mean) and np.isfinite(std)
+
+
+def test_learn_callback_can_stop_and_progress_bar_runs(capsys) -> None:
+    seen = []
+
+    def cb(locals_, globals_):
+        seen.append(locals_["reward"])
+        return len(seen) < 50
+
+    agent = FACL(gym.make(GOAL), seed=0).learn(1000, callback=cb, progress_bar=True)
+    assert len(seen) == 50 and agent.num_timesteps == 50
