@@ -15,8 +15,15 @@ from facl_nav.envs.scenarios import ScenarioError
 
 IDS = ["facl_nav/GoalSeeking-v0", "facl_nav/ObstacleAvoidance-v0", "facl_nav/FusedNavigation-v0"]
 ACTION_TYPES = ["continuous", "discrete"]
-INFO_KEYS = {"pose", "sonar", "command", "collision", "is_success", "distance_to_goal",
-             "reward_terms"}  # fmt: skip
+INFO_KEYS = {
+    "pose",
+    "sonar",
+    "command",
+    "collision",
+    "is_success",
+    "distance_to_goal",
+    "reward_terms",
+}
 
 
 def test_registration_is_idempotent():
@@ -74,8 +81,12 @@ def test_observation_layout_of_fusion():
     env = gym.make("facl_nav/FusedNavigation-v0", scenario="u_dead_end")
     obs, info = env.reset(seed=0)
     sonar = info["sonar"]
-    groups = [min(sonar[7], sonar[6]), min(sonar[5], sonar[4]), min(sonar[3], sonar[2]),
-              min(sonar[0], sonar[1])]  # fmt: skip
+    groups = [
+        min(sonar[7], sonar[6]),
+        min(sonar[5], sonar[4]),
+        min(sonar[3], sonar[2]),
+        min(sonar[0], sonar[1]),
+    ]
     assert obs[:4] == pytest.approx(groups, rel=1e-6)
     x, y, th = info["pose"]
     gx, gy = env.unwrapped.goal
@@ -162,17 +173,31 @@ def test_bad_kwargs_and_options():
     with pytest.raises(ValueError, match="render_mode"):
         gym.make("facl_nav/FusedNavigation-v0", render_mode="ascii")
     with pytest.raises(ScenarioError, match="inside obstacles"):
-        gym.make("facl_nav/FusedNavigation-v0", scenario={
-            "bounds": [0, 0, 10, 10], "obstacles": [[[4, 4], [6, 4], [6, 6], [4, 6]]],
-            "start": [5, 5, 0], "goal": [9, 9]})  # fmt: skip
+        gym.make(
+            "facl_nav/FusedNavigation-v0",
+            scenario={
+                "bounds": [0, 0, 10, 10],
+                "obstacles": [[[4, 4], [6, 4], [6, 6], [4, 6]]],
+                "start": [5, 5, 0],
+                "goal": [9, 9],
+            },
+        )
     env = gym.make("facl_nav/FusedNavigation-v0")
     with pytest.raises(ValueError, match="unknown reset options"):
         env.reset(options={"sceanrio": "corridor"})
 
 
 def test_collision_terminates():
-    env = gym.make("facl_nav/GoalSeeking-v0", action_type="discrete", scenario={
-        "bounds": [0, 0, 10, 10], "obstacles": [], "start": [9.0, 5.0, 0.0], "goal": [1, 1]})  # fmt: skip
+    env = gym.make(
+        "facl_nav/GoalSeeking-v0",
+        action_type="discrete",
+        scenario={
+            "bounds": [0, 0, 10, 10],
+            "obstacles": [],
+            "start": [9.0, 5.0, 0.0],
+            "goal": [1, 1],
+        },
+    )
     env.reset(seed=0)
     for _ in range(50):
         _, _, terminated, truncated, info = env.step(3 * 3 + 2)  # straight at 350 mm/s
@@ -183,8 +208,16 @@ def test_collision_terminates():
 
 
 def test_goal_reached_terminates_with_success():
-    env = gym.make("facl_nav/FusedNavigation-v0", action_type="discrete", scenario={
-        "bounds": [0, 0, 10, 10], "obstacles": [], "start": [2.0, 5.0, 0.0], "goal": [4, 5]})  # fmt: skip
+    env = gym.make(
+        "facl_nav/FusedNavigation-v0",
+        action_type="discrete",
+        scenario={
+            "bounds": [0, 0, 10, 10],
+            "obstacles": [],
+            "start": [2.0, 5.0, 0.0],
+            "goal": [4, 5],
+        },
+    )
     env.reset(seed=0)
     for _ in range(100):
         _, _, terminated, truncated, info = env.step(2)  # straight on
@@ -194,9 +227,12 @@ def test_goal_reached_terminates_with_success():
 
 
 def test_time_limit_truncates():
-    env = gym.make("facl_nav/ObstacleAvoidance-v0", action_type="discrete", max_episode_steps=20,
-                   scenario={"bounds": [0, 0, 10, 10], "obstacles": [], "start": [5, 5, 0],
-                             "goal": None})  # fmt: skip
+    env = gym.make(
+        "facl_nav/ObstacleAvoidance-v0",
+        action_type="discrete",
+        max_episode_steps=20,
+        scenario={"bounds": [0, 0, 10, 10], "obstacles": [], "start": [5, 5, 0], "goal": None},
+    )
     env.reset(seed=0)
     for _ in range(20):
         _, _, terminated, truncated, info = env.step(4)  # spin on the spot

@@ -73,8 +73,11 @@ def test_random_maps_are_seeded_concave_and_reachable():
         assert OccupancyGrid(a).connected(a.start[:2], a.goal)
         assert np.hypot(a.start[0] - a.goal[0], a.start[1] - a.goal[1]) >= 5.0
         get_scenario(a.to_dict())  # passes validation
-    concave = sum(len(p) > 4 for seed in range(5) for p in random_cluttered(
-        np.random.default_rng(seed)).obstacles)  # fmt: skip
+    concave = sum(
+        len(p) > 4
+        for seed in range(5)
+        for p in random_cluttered(np.random.default_rng(seed)).obstacles
+    )
     assert concave > 0
 
 
@@ -93,3 +96,18 @@ def test_shortest_path_length_open_and_around_a_wall():
     )
     assert shortest_path_length(blocked, (2, 2), (8, 2)) == float("inf")
     assert not OccupancyGrid(blocked).connected((2, 2), (8, 2))
+
+
+@pytest.mark.parametrize("name", ["cluttered", "u_dead_end", "office", "random"])
+def test_free_grid_matches_brute_force(name):
+    from facl_nav.envs import geometry
+
+    s = random_cluttered(np.random.default_rng(7)) if name == "random" else get_scenario(name)
+    grid = OccupancyGrid(s)
+    for r, y in enumerate(grid.ys):
+        for c, x in enumerate(grid.xs):
+            free = (
+                geometry.point_segments_distance(x, y, s.segments) > 0.25
+                and s.inside_obstacle(x, y) is None
+            )
+            assert grid.free[r, c] == free, (x, y)

@@ -140,22 +140,39 @@ def free_grid(
 ) -> np.ndarray:
     """Boolean grid (len(ys), len(xs)): cell centre outside every polygon and farther
     than ``clearance`` (m) from every segment. Polygons are packed: polygon k is
-    ``poly_points[poly_starts[k]:poly_starts[k + 1]]``."""
-    out = np.zeros((ys.shape[0], xs.shape[0]), dtype=np.bool_)
-    npoly = poly_starts.shape[0] - 1
-    for r in range(ys.shape[0]):
-        for c in range(xs.shape[0]):
-            px = xs[c]
-            py = ys[r]
-            if point_segments_distance(px, py, segs) <= clearance:
-                continue
-            free = True
-            for k in range(npoly):
-                if point_in_polygon(px, py, poly_points[poly_starts[k] : poly_starts[k + 1]]):
-                    free = False
-                    break
-            out[r, c] = free
-    return out
+    ``poly_points[poly_starts[k]:poly_starts[k + 1]]``. ``xs`` and ``ys`` are evenly spaced
+    cell centres; each segment and polygon only visits the cells of its bounding box."""
+    ny, nx = ys.shape[0], xs.shape[0]
+    occupied = np.zeros((ny, nx), dtype=np.bool_)
+    x0, y0 = xs[0], ys[0]
+    dx = xs[1] - xs[0] if nx > 1 else 1.0
+    dy = ys[1] - ys[0] if ny > 1 else 1.0
+    one = np.empty((1, 4))
+    for k in range(segs.shape[0]):
+        lo_x = min(segs[k, 0], segs[k, 2]) - clearance
+        hi_x = max(segs[k, 0], segs[k, 2]) + clearance
+        lo_y = min(segs[k, 1], segs[k, 3]) - clearance
+        hi_y = max(segs[k, 1], segs[k, 3]) + clearance
+        c0 = max(0, int(np.floor((lo_x - x0) / dx)))
+        c1 = min(nx - 1, int(np.ceil((hi_x - x0) / dx)))
+        r0 = max(0, int(np.floor((lo_y - y0) / dy)))
+        r1 = min(ny - 1, int(np.ceil((hi_y - y0) / dy)))
+        one[0, :] = segs[k, :]
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
+                if not occupied[r, c] and point_segments_distance(xs[c], ys[r], one) <= clearance:
+                    occupied[r, c] = True
+    for k in range(poly_starts.shape[0] - 1):
+        poly = poly_points[poly_starts[k] : poly_starts[k + 1]]
+        c0 = max(0, int(np.floor((poly[:, 0].min() - x0) / dx)))
+        c1 = min(nx - 1, int(np.ceil((poly[:, 0].max() - x0) / dx)))
+        r0 = max(0, int(np.floor((poly[:, 1].min() - y0) / dy)))
+        r1 = min(ny - 1, int(np.ceil((poly[:, 1].max() - y0) / dy)))
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
+                if not occupied[r, c] and point_in_polygon(xs[c], ys[r], poly):
+                    occupied[r, c] = True
+    return ~occupied
 
 
 @njit(cache=True)

@@ -57,7 +57,9 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.envs.pioneer import CONTROL_PERIOD, SONAR_RAYS_PER_BEAM
+from facl_nav.envs.planning import OccupancyGrid
 from facl_nav.envs.scenarios import (
+    START_CLEARANCE,
     Scenario,
     ScenarioError,
     get_scenario,
@@ -124,6 +126,7 @@ class NavEnv(gym.Env):
             "sonar_noise_std": sonar_noise_std,
             "sonar_dropout": sonar_dropout,
         }
+        self._start_grid: OccupancyGrid | None = None
         self.world: World | None = None
         self.scenario: Scenario | None = None
         self.goal: np.ndarray | None = None
@@ -144,7 +147,11 @@ class NavEnv(gym.Env):
         else:
             scenario = self._fixed_scenario
             if self.randomize:
-                drawn = sample_start_goal(scenario, self.np_random, MIN_START_GOAL_DISTANCE)
+                if self._start_grid is None:
+                    self._start_grid = OccupancyGrid(scenario, clearance=START_CLEARANCE)
+                drawn = sample_start_goal(
+                    scenario, self.np_random, MIN_START_GOAL_DISTANCE, grid=self._start_grid
+                )
                 if drawn is None:
                     raise ScenarioError(f"no free start and goal in scenario {scenario.name!r}")
                 scenario = scenario.with_start_goal(*drawn)

@@ -1,0 +1,150 @@
+"""Env throughput: facl-nav envs beside LunarLander-v3 and a bare pymunk loop, same run.
+
+Run:  python benchmarks/bench_env.py [--steps 20000] [--repeats 3]
+
+Every env is made through ``gymnasium.make`` and driven with random actions drawn up front
+from its action space (so that the cost of ``Box.sample`` is not counted for anyone). The
+bare loop is the same scene (the ``cluttered`` scenario) and ray count (8 sonars x 5 rays)
+written directly against pymunk: set the velocity, ``space.step``, then one
+``segment_query_first`` per ray with the robot filtered out. Results are ratios taken in the
+same process, so a busy machine shifts all of them alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pymunk
+
+import facl_nav
+from facl_nav.envs import pioneer
+from facl_nav.envs.scenarios import get_scenario
+
+IDS = ("facl_nav/GoalSeeking-v0", "facl_nav/ObstacleAvoidance-v0", "facl_nav/FusedNavigation-v0")
+
+
+def env_steps_per_second(env_id: str, steps: int, **kwargs) -> float:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    env.step(actions[0])
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def resets_per_second(env_id: str, n: int, **kwargs) -> float:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        env.reset()
+    return n / (time.perf_counter() - t0)
+
+
+def bare_pymunk_steps_per_second(steps: int) -> float:
+    """The same scene and ray count as FusedNavigation, written directly on pymunk."""
+    scenario = get_scenario("cluttered")
+    space = pymunk.Space()
+    for x0, y0, x1, y1 in scenario.segments:
+        space.add(pymunk.Segment(space.static_body, (x0, y0), (x1, y1), 0.0))
+    body = pymunk.Body(pioneer.MASS, pymunk.moment_for_circle(pioneer.MASS, 0, pioneer.RADIUS))
+    shape = pymunk.Circle(body, pioneer.RADIUS)
+    shape.filter = pymunk.ShapeFilter(group=1)
+    space.add(body, shape)
+    query_filter = pymunk.ShapeFilter(group=1)
+    half = pioneer.SONAR_BEAM_WIDTH / 2
+    offsets = np.linspace(-half, half, pioneer.SONAR_RAYS_PER_BEAM)
+    rng = np.random.default_rng(0)
+    commands = rng.uniform(-1, 1, size=(steps, 2))
+    body.position, body.angle = scenario.start[:2], scenario.start[2]
+    t0 = time.perf_counter()
+    for v, w in commands:
+        a = body.angle
+        body.velocity = (0.35 * (v + 1) / 2 * math.cos(a), 0.35 * (v + 1) / 2 * math.sin(a))
+        body.angular_velocity = math.radians(20) * w
+        space.step(pioneer.CONTROL_PERIOD)
+        x, y = body.position
+        a = body.angle
+        ranges = []
+        for mx, my, mh in pioneer.SONAR_MOUNTS:
+            ox, oy = (
+                x + math.cos(a) * mx - math.sin(a) * my,
+                y + math.sin(a) * mx + math.cos(a) * my,
+            )
+            best = pioneer.SONAR_MAX_RANGE
+            for off in offsets:
+                h = a + mh + off
+                end = (ox + best * math.cos(h), oy + best * math.sin(h))
+                hit = space.segment_query_first((ox, oy), end, 0.0, query_filter)
+                if hit is not None:
+                    best = min(best, hit.alpha * pioneer.SONAR_MAX_RANGE)
+            ranges.append(max(best, pioneer.SONAR_MIN_RANGE))
+        if min(ranges) < 0.15:
+            body.position, body.angle = scenario.start[:2], scenario.start[2]
+    return steps / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "env.json")
+    args = parser.parse_args()
+
+    def median(f):
+        return float(np.median([f() for _ in range(args.repeats)]))
+
+    results = {
+        "LunarLander-v3": median(lambda: env_steps_per_second("LunarLander-v3", args.steps)),
+        "bare pymunk loop": median(lambda: bare_pymunk_steps_per_second(args.steps // 4)),
+    }
+    for env_id in IDS:
+        results[env_id] = median(lambda env_id=env_id: env_steps_per_second(env_id, args.steps))
+    results["FusedNavigation-v0 (cluttered, fixed map)"] = median(
+        lambda: env_steps_per_second(IDS[2], args.steps, scenario="cluttered")
+    )
+    resets = {
+        "GoalSeeking-v0 (open field, random start/goal)": median(
+            lambda: resets_per_second(IDS[0], 2000)
+        ),
+        "FusedNavigation-v0 (fixed cluttered map)": median(
+            lambda: resets_per_second(IDS[2], 2000, scenario="cluttered")
+        ),
+        "FusedNavigation-v0 (new random map each reset)": median(
+            lambda: resets_per_second(IDS[2], 300)
+        ),
+    }
+    lunar, bare = results["LunarLander-v3"], results["bare pymunk loop"]
+    report = {
+        "command": f"python benchmarks/bench_env.py --steps {args.steps} --repeats {args.repeats}",
+        "machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
+        "facl_nav": facl_nav.__version__,
+        "steps_per_second": results,
+        "resets_per_second": resets,
+        "fused_vs_lunarlander": results[IDS[2]] / lunar,
+        "fused_vs_bare_pymunk": results[IDS[2]] / bare,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2))
+    print("| env | steps/s | x LunarLander | x bare pymunk |\n|---|---:|---:|---:|")
+    for name, sps in results.items():
+        print(f"| {name} | {sps:,.0f} | {sps / lunar:.2f} | {sps / bare:.2f} |")
+    print("\n| resets | per second |\n|---|---:|")
+    for name, rps in resets.items():
+        print(f"| {name} | {rps:,.0f} |")
+
+
+if __name__ == "__main__":
+    main()
