@@ -14,6 +14,7 @@ which part is wrong.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -91,7 +92,7 @@ class Scenario:
 
 
 def _polygon_edges(poly: np.ndarray) -> np.ndarray:
-    return np.hstack([poly, np.roll(poly, -1, axis=0)])
+    return np.hstack([poly, np.concatenate([poly[1:], poly[:1]])])
 
 
 def _finite_vector(value: Any, length: int, what: str) -> tuple[float, ...]:
@@ -282,25 +283,24 @@ def get_scenario(spec: str | Mapping[str, Any] | Scenario) -> Scenario:
 
 def _random_shape(rng: np.random.Generator, concave: bool) -> np.ndarray:
     """A random obstacle centred on the origin: a box or triangle, or an L or a U."""
+    u = rng.random(4).tolist()
     if concave:
-        if rng.random() < 0.5:  # L
-            a, b, t = rng.uniform(1.0, 2.2), rng.uniform(1.0, 2.2), rng.uniform(0.2, 0.4)
+        if u[0] < 0.5:  # L
+            a, b, t = 1.0 + 1.2 * u[1], 1.0 + 1.2 * u[2], 0.2 + 0.2 * u[3]
             pts = [[0, 0], [a, 0], [a, t], [t, t], [t, b], [0, b]]
         else:  # U
-            depth, width, t = rng.uniform(1.0, 2.0), rng.uniform(0.9, 1.8), rng.uniform(0.2, 0.3)
+            depth, width, t = 1.0 + u[1], 0.9 + 0.9 * u[2], 0.2 + 0.1 * u[3]
             pts = _u_shape(0.0, 0.0, depth, width, t)
-    elif rng.random() < 0.6:
-        w, h = rng.uniform(0.3, 1.4, size=2)
-        pts = _rect(0, 0, w, h)
+    elif u[0] < 0.6:
+        pts = _rect(0, 0, 0.3 + 1.1 * u[1], 0.3 + 1.1 * u[2])
     else:
-        r = rng.uniform(0.4, 0.9)
-        angles = np.sort(rng.uniform(0, 2 * np.pi, size=3))
-        pts = np.c_[r * np.cos(angles), r * np.sin(angles)]
-    pts = np.asarray(pts, dtype=np.float64)
-    pts -= pts.mean(axis=0)
-    a = rng.uniform(0, 2 * np.pi)
-    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    return pts @ rot.T
+        r = 0.4 + 0.5 * u[1]
+        angles = sorted(rng.uniform(0, 2 * math.pi, size=3).tolist())
+        pts = [[r * math.cos(t), r * math.sin(t)] for t in angles]
+    mx = sum(p[0] for p in pts) / len(pts)
+    my = sum(p[1] for p in pts) / len(pts)
+    c, s = math.cos(2 * math.pi * u[3]), math.sin(2 * math.pi * u[3])
+    return np.array([[c * (x - mx) - s * (y - my), s * (x - mx) + c * (y - my)] for x, y in pts])
 
 
 def random_cluttered(

@@ -71,11 +71,11 @@ class World:
         space = pymunk.Space()
         space.gravity = (0.0, 0.0)
         space.collision_slop = 0.001
-        for x0, y0, x1, y1 in self.segments:
-            wall = pymunk.Segment(space.static_body, (x0, y0), (x1, y1), 0.0)
-            wall.friction = 0.0
-            wall.elasticity = 0.0
-            space.add(wall)
+        # Friction and elasticity combine as products: the robot's zeros make every contact
+        # frictionless and inelastic, so the walls keep pymunk's defaults.
+        static = space.static_body
+        space.add(*(pymunk.Segment(static, (s[0], s[1]), (s[2], s[3]), 0.0)
+                    for s in self.segments.tolist()))  # fmt: skip
         body = pymunk.Body(MASS, pymunk.moment_for_circle(MASS, 0.0, RADIUS))
         shape = pymunk.Circle(body, RADIUS)
         shape.friction = 0.0
