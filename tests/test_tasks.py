@@ -58,6 +58,12 @@ class TestAvoidanceRewardFunction:
         assert avoidance_reward(g, -20.0) == 1.0
         assert avoidance_reward(g, 20.0) == -1.0
 
+    def test_horizon_ignores_far_obstacles(self):
+        g = [3.0, 3.0, 4.0, 4.0]  # right nearer, but both beyond 2 m
+        assert avoidance_reward(g, 10.0) == 1.0
+        assert avoidance_reward(g, 10.0, horizon=2.0) == -1.0
+        assert avoidance_reward([1.0, 3.0, 4.0, 4.0], 10.0, horizon=2.0) == 1.0
+
     def test_equal_sides(self):
         assert avoidance_reward([5.0] * 4, 10.0) == -1.0
         assert avoidance_reward([5.0] * 4, -10.0) == -1.0

@@ -28,6 +28,10 @@ In avoidance and fusion the translation follows the frontal-distance law
 The paper's, per behaviour (:mod:`facl_nav.envs.tasks`); ``info["reward_terms"]`` has the
 parts (``goal``, ``avoidance``); the fusion's reward is 0.7 avoidance + 0.3 goal.
 
+``avoidance_horizon`` (m, default None = the paper's rule) is an option outside the paper:
+the avoidance reward then treats both sides as clear beyond that distance, so in open space
+every rotation scores -1 and only the goal term distinguishes actions.
+
 ## Episode end
 Terminated on a collision (touching a wall or obstacle) or, for goal seeking and fusion, on
 reaching the goal (within ``goal_radius``, ``is_success=True``). Truncated by the registered
@@ -93,6 +97,7 @@ class NavEnv(gym.Env):
         map_options: Mapping[str, Any] | None = None,
         include_raw_sonar: bool = False,
         goal_radius: float = GOAL_RADIUS,
+        avoidance_horizon: float | None = None,
         rays_per_beam: int = SONAR_RAYS_PER_BEAM,
         sonar_noise_std: float = 0.0,
         sonar_dropout: float = 0.0,
@@ -108,6 +113,7 @@ class NavEnv(gym.Env):
             action_type=action_type,
             include_raw_sonar=include_raw_sonar,
             goal_radius=goal_radius,
+            avoidance_horizon=avoidance_horizon,
         )
         self.observation_space = self.task.observation_space
         self.action_space = self.task.action_space

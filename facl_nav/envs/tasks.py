@@ -134,9 +134,18 @@ def goal_reward(theta: float, theta_dot: float, trans_mm_s: float, close: bool) 
     return -1.0
 
 
-def avoidance_reward(groups: np.ndarray, rot_deg_s: float) -> float:
-    """The obstacle-avoidance reinforcement of section 4.2."""
+def avoidance_reward(
+    groups: list[float] | np.ndarray, rot_deg_s: float, horizon: float | None = None
+) -> float:
+    """The obstacle-avoidance reinforcement of section 4.2.
+
+    ``horizon`` (m, not in the paper; None = the paper's rule) caps both sides' distances,
+    so that with nothing nearer than it on either side the sides are equal and every
+    rotation scores -1: the term then only speaks when an obstacle is within the horizon.
+    """
     right, left = min(groups[0], groups[1]), min(groups[2], groups[3])
+    if horizon is not None:
+        right, left = min(right, horizon), min(left, horizon)
     if right < left and rot_deg_s > 0:
         return 1.0
     if right > left and rot_deg_s < 0:
@@ -161,11 +170,16 @@ class Task:
         include_raw_sonar: bool = False,
         goal_radius: float = GOAL_RADIUS,
         close_radius: float | None = None,
+        avoidance_horizon: float | None = None,
     ) -> None:
         if action_type not in ACTION_TYPES:
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
         if not goal_radius > 0:
             raise ValueError(f"goal_radius must be > 0 m, got {goal_radius}")
+        if avoidance_horizon is not None and not avoidance_horizon > 0:
+            raise ValueError(f"avoidance_horizon must be > 0 m or None, got {avoidance_horizon}")
+        #: Distance (m) beyond which the avoidance reward ignores obstacles (None: paper).
+        self.avoidance_horizon = avoidance_horizon
         self.action_type = action_type
         self.include_raw_sonar = bool(include_raw_sonar)
         self.goal_radius = float(goal_radius)
@@ -323,7 +337,9 @@ class Task:
     ) -> dict[str, float]:
         terms = {}
         if self.uses_sonar:
-            terms["avoidance"] = avoidance_reward(self._groups, command.rot_deg_s)
+            terms["avoidance"] = avoidance_reward(
+                self._groups, command.rot_deg_s, self.avoidance_horizon
+            )
         if self.uses_goal:
             close = rho < self.close_radius
             terms["goal"] = goal_reward(theta, theta_dot, command.trans_mm_s, close)
