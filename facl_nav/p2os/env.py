@@ -1,0 +1,218 @@
+"""The Gymnasium env of the paper's behaviours on a physical Pioneer (or the emulator), over P2OS.
+
+## Description
+The same tasks as the simulated envs (:mod:`facl_nav.envs.tasks`: observations, rewards,
+termination, line for line); only the body differs: readings come from the robot's SIPs and
+actions go out as VEL (mm/s) and RVEL (deg/s) commands.
+
+    env = gymnasium.make("facl_nav/P2OS-v0", task="goal_seeking",
+                         port="socket://127.0.0.1:8101", goal=(2.0, 0.0))
+
+``port`` is a pyserial URL: a device path (``/dev/ttyUSB0``) for a real robot,
+``socket://host:port`` for the emulator (``facl-nav p2os-sim``) or MobileSim.
+
+## Spaces
+Those of the task (see :class:`facl_nav.envs.nav_env.NavEnv`): ``task`` is one of
+``goal_seeking``, ``obstacle_avoidance``, ``fused``; ``action_type`` ``continuous`` or
+``discrete``.
+
+## Frames
+The goal ``(x, y)`` (m) is in the odometry frame that :meth:`reset` zeroes with SETO: the
+robot's pose at reset is the origin, x forward, y to its left. ``reset(options={"goal":
+(x, y)})`` changes it for one episode.
+
+## Steps
+Each step sends the decoded command, clamped to the safe limits of
+:mod:`facl_nav.envs.pioneer` (``max_trans_mm_s``, ``max_rot_deg_s``), then waits for the
+next SIP at least half a cycle after the previous step's: steps follow the robot's 100 ms
+SIP cycle. Sonar readings are the last of each sonar (a SIP carries only those fired since
+the previous one), clipped to [0.1, 5] m. A pressed bumper or a stalled wheel is a collision.
+When an episode terminates the robot is halted (STOP, VEL 0, RVEL 0).
+
+## info
+As the simulated env: ``pose``, ``sonar``, ``command`` (rotation deg/s, translation mm/s,
+as sent), ``collision``, ``is_success``, ``distance_to_goal`` (m), ``reward_terms``.
+
+## Safety
+The robot is connected at the first reset. :meth:`close`, any exception in ``reset`` or
+``step``, and SIGINT/SIGTERM stop it (STOP, VEL 0, RVEL 0), disable its motors (ENABLE 0) and
+close the connection (CLOSE); closing twice is harmless. See :mod:`facl_nav.p2os.link`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from facl_nav.envs import pioneer
+from facl_nav.envs.tasks import GOAL_RADIUS, Command, Reading, make_task
+from facl_nav.p2os.link import LinkState, P2OSLink
+from facl_nav.p2os.params import ParamsOverride
+from facl_nav.p2os.protocol import DEFAULT_BAUD
+
+_RESET_OPTIONS = ("goal",)
+
+
+def _goal_tuple(goal: Any) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in goal)
+    except (TypeError, ValueError):
+        raise ValueError(f"goal must be two numbers (x m, y m), got {goal!r}") from None
+    if not (np.isfinite(x) and np.isfinite(y)):
+        raise ValueError(f"goal must be finite, got {goal!r}")
+    return x, y
+
+
+class P2OSEnv(gym.Env):
+    """A paper behaviour on a P2OS robot; see the module docstring.
+
+    Args:
+        task: ``goal_seeking``, ``obstacle_avoidance`` or ``fused``.
+        port: the robot's pyserial URL (device path or ``socket://host:port``).
+        goal: (x m, y m) in the odometry frame of each episode; required by the goal tasks
+            (here or in ``reset(options={"goal": ...})``).
+        action_type: ``continuous`` or ``discrete``.
+        include_raw_sonar: append the 8 raw ranges to the observation.
+        goal_radius: success radius (m).
+        baud: serial speed (bits/s) for a device path.
+        robot_params: override of the conversion factors (see ``params.params_for``).
+        max_trans_mm_s, max_rot_deg_s: velocity clamp (mm/s, deg/s).
+        link_kwargs: further :class:`~facl_nav.p2os.link.P2OSLink` arguments.
+    """
+
+    metadata = {"render_modes": [], "render_fps": int(round(1 / pioneer.CONTROL_PERIOD))}
+
+    def __init__(
+        self,
+        task: str = "fused",
+        port: str | None = None,
+        goal: Sequence[float] | None = None,
+        action_type: str = "continuous",
+        include_raw_sonar: bool = False,
+        goal_radius: float = GOAL_RADIUS,
+        baud: int = DEFAULT_BAUD,
+        robot_params: ParamsOverride = None,
+        max_trans_mm_s: float = pioneer.MAX_TRANS_VEL_MM_S,
+        max_rot_deg_s: float = pioneer.MAX_ROT_VEL_DEG_S,
+        link_kwargs: Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None:
+            raise ValueError("the P2OS env has no render modes: watch the robot")
+        if not isinstance(port, str) or not port:
+            raise ValueError(
+                "port is required: a device path such as /dev/ttyUSB0 or a URL such as "
+                "socket://127.0.0.1:8101"
+            )
+        self.task = make_task(
+            task,
+            action_type=action_type,
+            include_raw_sonar=include_raw_sonar,
+            goal_radius=goal_radius,
+        )
+        self.observation_space = self.task.observation_space
+        self.action_space = self.task.action_space
+        self.render_mode = None
+        self.port = port
+        self.default_goal = None if goal is None else _goal_tuple(goal)
+        self.goal: np.ndarray | None = None
+        self.link = P2OSLink(
+            port,
+            baud=baud,
+            params=robot_params,
+            max_trans_mm_s=max_trans_mm_s,
+            max_rot_deg_s=max_rot_deg_s,
+            **dict(link_kwargs or {}),
+        )
+        self._state: LinkState | None = None
+        self._closed = False
+
+    # ------------------------------------------------------------------ helpers
+
+    @staticmethod
+    def _reading(state: LinkState) -> Reading:
+        return Reading(
+            sonar=np.array(state.sonar, dtype=np.float64),
+            pose=np.array(state.pose, dtype=np.float64),
+            collision=bool(state.collision),
+        )
+
+    def _info(
+        self, reading: Reading, command: Command, success: bool, terms: dict[str, float]
+    ) -> dict[str, Any]:
+        return {
+            "pose": reading.pose,
+            "sonar": reading.sonar,
+            "command": (command.rot_deg_s, command.trans_mm_s),
+            "collision": reading.collision,
+            "is_success": success if self.task.uses_goal else not reading.collision,
+            "distance_to_goal": (
+                self.task.distance_to_goal(reading) if self.goal is not None else float("nan")
+            ),
+            "reward_terms": terms,
+        }
+
+    def _next_state(self) -> LinkState:
+        """The first SIP after the command that is at least half a cycle newer than the last."""
+        assert self._state is not None
+        state = self.link.wait_sip(after=self._state.seq)
+        while state.stamp < self._state.stamp + 0.5 * pioneer.CONTROL_PERIOD:
+            state = self.link.wait_sip(after=state.seq)
+        return state
+
+    # ------------------------------------------------------------------ gym API
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - set(_RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: {_RESET_OPTIONS}")
+        goal = _goal_tuple(options["goal"]) if "goal" in options else self.default_goal
+        if goal is None and self.task.uses_goal:
+            raise ValueError(
+                f"the {self.task.name} task needs a goal: pass goal=(x, y) to make() or "
+                "reset(options={'goal': (x, y)})"
+            )
+        if self._closed:
+            raise RuntimeError("this P2OS env was closed; make a new one")
+        try:
+            if not self.link.is_open:
+                self.link.open()
+            self.link.halt()
+            self._state = self.link.reset_odometry()
+            self.goal = None if goal is None else np.array(goal, dtype=np.float64)
+            reading = self._reading(self._state)
+            obs = self.task.reset(reading, self.goal)
+            return obs, self._info(reading, Command(0.0, 0.0), False, {})
+        except BaseException:
+            self.close()
+            raise
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        try:
+            decoded = self.task.decode_action(action)
+            trans, rot = self.link.set_velocity(decoded.trans_mm_s, decoded.rot_deg_s)
+            command = Command(float(rot), float(trans))
+            self._state = self._next_state()
+            reading = self._reading(self._state)
+            result = self.task.step(reading, command)
+            if result.terminated:
+                self.link.halt()
+            info = self._info(reading, command, result.is_success, result.reward_terms)
+            return result.observation, result.reward, result.terminated, False, info
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Stop the robot, disable its motors and close the connection (idempotent)."""
+        self._closed = True
+        self.link.close(reason="env close")
