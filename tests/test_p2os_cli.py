@@ -1,0 +1,123 @@
+"""``facl-nav p2os-sim`` over TCP and a pseudo-terminal, and ``facl-nav run`` end to end."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import facl_nav  # noqa: F401 - registers the env ids
+from facl_nav.agents.facl import FACL
+from facl_nav.cli import main
+from facl_nav.p2os.link import P2OSLink
+
+pytestmark = pytest.mark.timeout(90)
+
+
+def start_sim(*extra: str) -> tuple[subprocess.Popen, str]:
+    """Start ``facl-nav p2os-sim`` in a subprocess; returns it and the URL it printed."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "facl_nav.cli", "p2os-sim", "--duration", "60", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    line = proc.stdout.readline().strip()
+    assert line.startswith("P2OS emulator"), line
+    return proc, line.split()[-1]
+
+
+def stop_sim(proc: subprocess.Popen) -> None:
+    proc.send_signal(signal.SIGTERM)
+    try:
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.fixture
+def tcp_sim() -> Iterator[str]:
+    proc, url = start_sim("--listen", "127.0.0.1:0", "--start", "2", "2", "0")
+    try:
+        yield url
+    finally:
+        stop_sim(proc)
+
+
+@pytest.mark.parametrize("transport", [["--listen", "127.0.0.1:0"], ["--pty"]])
+def test_p2os_sim_serves_tcp_and_pty(transport: list[str]) -> None:
+    proc, url = start_sim(*transport)
+    try:
+        assert url.startswith("socket://127.0.0.1:" if "--listen" in transport else "/dev/")
+        with P2OSLink(url) as link:
+            assert link.identity.robot_class == "Pioneer"
+            assert link.identity.subclass == "p2dx"
+            assert link.wait_sip().seq >= 1
+    finally:
+        stop_sim(proc)
+
+
+def hand_set_goal_seeker(path: Path) -> Path:
+    """A goal-seeking FACL model whose rules elect by hand: turn to the goal, then drive.
+
+    The end-to-end test needs a policy that reaches the goal; FACL as trained within a test's
+    budget did not yet (measured: 0/10 evaluation episodes after 150k steps), so the rule
+    conclusions are set by hand. The model is a real FACL model file, loaded by ``run``.
+    """
+    agent = FACL(gym.make("facl_nav/GoalSeeking-v0"), seed=0)
+    # Action index = 3 * i_rot + i_trans over rotations (-20..20) and translations (0..350).
+    best = {0: 0, 1: 11, 2: 18}  # theta_Rb negative: -20 deg/s; near zero: 350 mm/s; positive
+    agent.arrays.q[:] = 0.0
+    for rule in range(agent.n_rules):
+        agent.arrays.q[rule, best[agent.fis.rule_sets(rule)[0]]] = 1.0
+    return agent.save(path)
+
+
+def test_run_drives_a_facl_policy_to_the_goal_on_the_emulator(
+    tcp_sim: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    model = hand_set_goal_seeker(tmp_path / "goal.npz")
+    code = main(
+        ["run", "--model", str(model), "--port", tcp_sim, "--goal", "2.0", "1.0", "--quiet"]
+    )
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["summary"]
+    assert code == 0
+    (episode,) = summary
+    assert episode["is_success"] and not episode["collision"]
+    assert episode["distance_to_goal"] < 0.3
+    x, y, _ = episode["final_pose"]
+    assert np.hypot(x - 2.0, y - 1.0) < 0.3
+
+
+def test_run_a_freshly_trained_model(
+    tcp_sim: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    agent = FACL(gym.make("facl_nav/GoalSeeking-v0"), seed=1).learn(2000)
+    model = agent.save(tmp_path / "trained.npz")
+    code = main(
+        ["run", "--model", str(model), "--port", tcp_sim, "--goal", "1", "0"] + ["--steps", "5"]
+    )
+    out = capsys.readouterr().out
+    summary = json.loads(out.strip().splitlines()[-1])["summary"]
+    assert code in (0, 3) and summary[0]["steps"] <= 5
+
+
+def test_run_reports_errors_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--model", str(tmp_path / "none.npz"), "--port", "socket://x:1"]) == 2
+    assert "no FACL model" in capsys.readouterr().err
+    model = hand_set_goal_seeker(tmp_path / "goal.npz")
+    assert main(["run", "--model", str(model), "--port", "socket://127.0.0.1:1"]) == 2
+    assert "needs --goal" in capsys.readouterr().err
+    port = "socket://127.0.0.1:1"  # nothing listens on port 1
+    code = main(["run", "--model", str(model), "--port", port, "--goal", "1", "1"])
+    assert code == 1
+    assert "cannot open robot port" in capsys.readouterr().err
