@@ -54,8 +54,12 @@ class Corridor(gym.Env):
         truncated = self.t >= self.max_steps
         if self.has_goal:
             done = self.x >= self.goal_x
-            return np.zeros(2, np.float32), 1.0, done, truncated and not done, self._info(
-                success=done
+            return (
+                np.zeros(2, np.float32),
+                1.0,
+                done,
+                truncated and not done,
+                self._info(success=done),
             )
         return np.zeros(2, np.float32), 1.0, False, truncated, self._info(success=True)
 
@@ -123,7 +127,7 @@ def test_avoidance_semantics() -> None:
     assert m["mean_time_to_goal_s"] is None and m["spl"] is None
 
 
-def test_evaluate_uses_the_given_seeds() -> None:
+def test_evaluate_uses_the_given_seeds_in_lockstep() -> None:
     seen = []
 
     class Recorder(Corridor):
@@ -131,10 +135,21 @@ def test_evaluate_uses_the_given_seeds() -> None:
             seen.append(seed)
             return super().reset(seed=seed, options=options)
 
-    summary, episodes = evaluate(Recorder(), const(FORWARD), [7, 8, 9], True, euclid)
+    batches = []
+
+    def batch_policy(obs: np.ndarray) -> np.ndarray:
+        batches.append(len(obs))
+        return np.full(len(obs), FORWARD)
+
+    envs = [Recorder(goal=g) for g in (1.0, 3.0, 2.0)]
+    summary, episodes = evaluate(envs, batch_policy, [7, 8, 9], True, euclid)
     assert seen == [7, 8, 9]
     assert [e["seed"] for e in episodes] == [7, 8, 9]
+    assert [e["steps"] for e in episodes] == [1, 3, 2]
+    assert batches == [3, 2, 1]  # finished episodes leave the batch
     assert summary["success_rate"] == 1.0
+    with pytest.raises(ValueError, match="one env per seed"):
+        evaluate(envs[:1], batch_policy, [1, 2], True)
     with pytest.raises(ValueError, match="empty"):
         summarize([], goal_directed=True)
 

@@ -39,6 +39,9 @@ class AgentEntry:
     wrap_eval_env: Callable[[gym.Env, str], gym.Env] = field(default=lambda env, env_id: env)
     #: env id -> JSON-friendly description of the agent's parameters (part of the run id).
     describe: Callable[[str], dict[str, Any]] = field(default=lambda env_id: {})
+    #: env id -> env steps the agent takes at once (its number of env copies); the budget
+    #: must be a multiple of it to be met exactly.
+    step_multiple: Callable[[str], int] = field(default=lambda env_id: 1)
 
 
 # --- FACL -----------------------------------------------------------------------------
@@ -84,7 +87,12 @@ def _sb3_entry(algo: str) -> AgentEntry:
             "hyperparameters": describe_hyperparameters(hyperparameters(algo, env_id)),
         }
 
-    return AgentEntry(algo, action_type, build, learn, wrap_eval_env, describe)
+    def step_multiple(env_id: str) -> int:
+        from facl_nav.agents.baselines import hyperparameters
+
+        return int(hyperparameters(algo, env_id).get("n_envs", 1))
+
+    return AgentEntry(algo, action_type, build, learn, wrap_eval_env, describe, step_multiple)
 
 
 AGENTS: dict[str, AgentEntry] = {

@@ -164,6 +164,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_bench, _bench_parser=p)
 
 
+def canonical_command(args: argparse.Namespace) -> str:
+    """The command line that reproduces these arguments (recorded in the report)."""
+    parts = [
+        "facl-nav", "bench",
+        "--env", ",".join(args.env),
+        "--agents", ",".join(args.agents),
+        "--seeds", str(args.seeds),
+        "--steps", str(args.steps),
+        "--eval-every", str(args.eval_every),
+        "--eval-episodes", str(args.eval_episodes),
+        "--out", args.out,
+    ]  # fmt: skip
+    if args.seed_offset:
+        parts += ["--seed-offset", str(args.seed_offset)]
+    if args.scenario is not None:
+        parts += ["--scenario", args.scenario]
+    parts += ["--workers", str(args.workers), "--backend", args.backend]
+    if args.ray_address:
+        parts += ["--ray-address", args.ray_address]
+    parts += ["--torch-threads", str(args.torch_threads)]
+    if args.bootstrap_reps != 2000:
+        parts += ["--bootstrap-reps", str(args.bootstrap_reps)]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
 def run_bench(args: argparse.Namespace) -> int:
     """Run the ``bench`` subcommand; returns the exit code."""
     from facl_nav.bench.benchmark import run_benchmark
@@ -171,9 +196,13 @@ def run_bench(args: argparse.Namespace) -> int:
     parser: argparse.ArgumentParser = args._bench_parser
     if args.ray_address and args.backend != "ray":
         parser.error("--ray-address needs --backend ray")
-    command = "facl-nav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    if not sys.argv[1:] or sys.argv[1] != "bench":
-        command = None  # called from Python, not from the command line
+    command = canonical_command(args)
+    from facl_nav.bench.sweep import plan_runs
+
+    try:
+        plan_runs(args.env, args.agents, [0], args.steps, args.eval_every, 1)
+    except ValueError as exc:
+        parser.error(str(exc))
     outcome = run_benchmark(
         env_ids=args.env,
         agents=args.agents,

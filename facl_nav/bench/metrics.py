@@ -1,8 +1,10 @@
 """Evaluation episodes and their metrics: outcome rates, time to goal, SPL, return.
 
 One evaluation runs a policy for one episode on each of a fixed list of *evaluation seeds*
-(``env.reset(seed=s)``). The seeds are the same for every agent, so every agent meets the
-same held-out scenarios (with ``scenario="random"`` the seed draws the map).
+(``env.reset(seed=s)``), the episodes in lockstep on one env each so that the policy is
+called once per step for all of them. The seeds are the same for every agent, so every
+agent meets the same held-out scenarios (the seed draws the start, the goal and, on random
+maps, the map).
 
 Outcome of an episode, judged on the last step's ``info`` (the categories are exclusive):
 
@@ -29,7 +31,7 @@ Other metrics:
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -120,6 +122,105 @@ def _to_env_action(action: Any, space: gym.Space) -> Any:
     return action
 
 
+class _Episode:
+    """The running state of one evaluation episode."""
+
+    def __init__(self, env: gym.Env, seed: int) -> None:
+        self.env = env
+        self.seed = int(seed)
+        self.obs, info = env.reset(seed=seed)
+        self.scenario = getattr(env.unwrapped, "scenario", None)
+        self.start = _xy(info.get("pose")) or _xy(_field(self.scenario, "start"))
+        self.pos = self.start
+        self.path = 0.0
+        self.total = 0.0
+        self.steps = 0
+        self.terminated = self.truncated = False
+        self.info: dict[str, Any] = info
+
+    @property
+    def done(self) -> bool:
+        return self.terminated or self.truncated
+
+    def step(self, action: Any) -> None:
+        action = _to_env_action(action, self.env.action_space)
+        self.obs, reward, self.terminated, self.truncated, self.info = self.env.step(action)
+        self.total += float(reward)
+        self.steps += 1
+        new = _xy(self.info.get("pose"))
+        if new is not None and self.pos is not None:
+            self.path += math.hypot(new[0] - self.pos[0], new[1] - self.pos[1])
+        self.pos = new if new is not None else self.pos
+
+    def result(
+        self, goal_directed: bool, shortest_path_fn: ShortestPathFn | None, dt: float
+    ) -> EpisodeResult:
+        info = self.info
+        collision = bool(info.get("collision", False))
+        is_success = bool(info.get("is_success", False))
+        if goal_directed:
+            if self.terminated and is_success:
+                outcome = "success"
+            elif collision:
+                outcome = "collision"
+            elif self.truncated:
+                outcome = "timeout"
+            else:
+                outcome = "other"
+        elif collision:
+            outcome = "collision"
+        elif self.truncated and is_success:
+            outcome = "success"
+        else:
+            outcome = "other"
+        shortest = spl = None
+        if goal_directed and shortest_path_fn is not None:
+            goal = _xy(_field(self.scenario, "goal"))
+            if self.start is not None and goal is not None:
+                shortest = float(shortest_path_fn(self.scenario, self.start, goal))
+                if math.isfinite(shortest):
+                    success = 1.0 if outcome == "success" else 0.0
+                    denom = max(self.path, shortest)
+                    spl = success * shortest / denom if denom > 0 else success
+        return EpisodeResult(
+            seed=self.seed,
+            outcome=outcome,
+            steps=self.steps,
+            time_s=self.steps * dt,
+            episode_return=self.total,
+            path_length_m=self.path,
+            shortest_path_m=shortest,
+            spl=spl,
+        )
+
+
+def run_episodes(
+    envs: Sequence[gym.Env],
+    batch_policy: Policy,
+    seeds: Sequence[int],
+    goal_directed: bool,
+    shortest_path_fn: ShortestPathFn | None = None,
+    control_period_s: float = CONTROL_PERIOD,
+) -> list[EpisodeResult]:
+    """Run one episode per seed, ``envs[i]`` reset with ``seeds[i]``, all in lockstep.
+
+    ``batch_policy(obs_batch) -> actions`` gets the observations of the episodes still
+    running stacked on axis 0 and returns one action per row. With a deterministic policy
+    the results equal those of running the episodes one by one; batching only saves the
+    per-call overhead of the policy (large for a torch network).
+    """
+    if len(envs) < len(seeds):
+        raise ValueError(f"need one env per seed: {len(envs)} envs for {len(seeds)} seeds")
+    episodes = [_Episode(env, seed) for env, seed in zip(envs, seeds, strict=False)]
+    running = list(episodes)
+    while running:
+        actions = batch_policy(np.stack([np.asarray(e.obs) for e in running]))
+        for episode, action in zip(running, actions, strict=True):
+            episode.step(action)
+        running = [e for e in running if not e.done]
+    return [e.result(goal_directed, shortest_path_fn, control_period_s) for e in episodes]
+
+
 def run_episode(
     env: gym.Env,
     policy: Policy,
@@ -129,62 +230,13 @@ def run_episode(
     control_period_s: float = CONTROL_PERIOD,
 ) -> EpisodeResult:
     """Run one episode from ``env.reset(seed=seed)`` with ``policy(obs) -> action``."""
-    obs, info = env.reset(seed=seed)
-    scenario = getattr(env.unwrapped, "scenario", None)
-    start = _xy(info.get("pose")) or _xy(_field(scenario, "start"))
-    pos = start
-    path = 0.0
-    total = 0.0
-    steps = 0
-    terminated = truncated = False
-    while not (terminated or truncated):
-        action = _to_env_action(policy(obs), env.action_space)
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += float(reward)
-        steps += 1
-        new = _xy(info.get("pose"))
-        if new is not None and pos is not None:
-            path += math.hypot(new[0] - pos[0], new[1] - pos[1])
-        pos = new if new is not None else pos
 
-    collision = bool(info.get("collision", False))
-    is_success = bool(info.get("is_success", False))
-    if goal_directed:
-        if terminated and is_success:
-            outcome = "success"
-        elif collision:
-            outcome = "collision"
-        elif truncated:
-            outcome = "timeout"
-        else:
-            outcome = "other"
-    else:
-        if collision:
-            outcome = "collision"
-        elif truncated and is_success:
-            outcome = "success"
-        else:
-            outcome = "other"
+    def batch_policy(batch: np.ndarray) -> list[Any]:
+        return [policy(obs) for obs in batch]
 
-    shortest = spl = None
-    if goal_directed and shortest_path_fn is not None:
-        goal = _xy(_field(scenario, "goal"))
-        if start is not None and goal is not None:
-            shortest = float(shortest_path_fn(scenario, start, goal))
-            if math.isfinite(shortest):
-                success = 1.0 if outcome == "success" else 0.0
-                denom = max(path, shortest)
-                spl = success * shortest / denom if denom > 0 else success
-    return EpisodeResult(
-        seed=int(seed),
-        outcome=outcome,
-        steps=steps,
-        time_s=steps * control_period_s,
-        episode_return=total,
-        path_length_m=path,
-        shortest_path_m=shortest,
-        spl=spl,
-    )
+    return run_episodes(
+        [env], batch_policy, [seed], goal_directed, shortest_path_fn, control_period_s
+    )[0]
 
 
 def summarize(episodes: Sequence[EpisodeResult], goal_directed: bool) -> dict[str, Any]:
@@ -211,16 +263,15 @@ def summarize(episodes: Sequence[EpisodeResult], goal_directed: bool) -> dict[st
 
 
 def evaluate(
-    env: gym.Env,
-    policy: Policy,
-    seeds: Iterable[int],
+    envs: Sequence[gym.Env],
+    batch_policy: Policy,
+    seeds: Sequence[int],
     goal_directed: bool,
     shortest_path_fn: ShortestPathFn | None = None,
     control_period_s: float = CONTROL_PERIOD,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Run one episode per seed; returns (summary metrics, per-episode records)."""
-    episodes = [
-        run_episode(env, policy, s, goal_directed, shortest_path_fn, control_period_s)
-        for s in seeds
-    ]
+    """:func:`run_episodes`, then :func:`summarize`; returns (metrics, per-episode records)."""
+    episodes = run_episodes(
+        envs, batch_policy, seeds, goal_directed, shortest_path_fn, control_period_s
+    )
     return summarize(episodes, goal_directed), [asdict(e) for e in episodes]

@@ -12,10 +12,10 @@ Fairness, per run:
 * the env-step budget counts every ``step`` of every training env copy (a wrapper counts
   them), and SB3 is stopped exactly at the budget;
 * the evaluations run at env steps 0, ``eval_every``, ``2 * eval_every``, ... and at the
-  end, on a separate evaluation env, one episode per evaluation seed
-  ``eval_seed_base + i`` (i < ``eval_episodes``), with the agent's deterministic
-  ``predict``. Evaluation seeds are the same for every agent and disjoint from the
-  training seeds (which must be below ``eval_seed_base``);
+  end, on separate evaluation envs, one episode per evaluation seed ``eval_seed_base + i``
+  (i < ``eval_episodes``), with the agent's deterministic ``predict`` (called on the batch
+  of the episodes still running, one env each). Evaluation seeds are the same for every
+  agent and disjoint from the training seeds (which must be below ``eval_seed_base``);
 * wall time is training time only: the time spent evaluating is subtracted.
 """
 
@@ -200,24 +200,27 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
     def make_train_env() -> gym.Env:
         return _CountSteps(gym.make(spec.env_id, **kwargs), clock)
 
-    eval_env = entry.wrap_eval_env(gym.make(spec.env_id, **kwargs), spec.env_id)
-    goal_directed = is_goal_directed(spec.env_id, eval_env)
+    eval_envs = [
+        entry.wrap_eval_env(gym.make(spec.env_id, **kwargs), spec.env_id)
+        for _ in range(spec.eval_episodes)
+    ]
+    goal_directed = is_goal_directed(spec.env_id, eval_envs[0])
     shortest = default_shortest_path_fn() if goal_directed else None
     eval_seeds = [spec.eval_seed_base + i for i in range(spec.eval_episodes)]
     agent = entry.build(make_train_env, spec.seed, spec.env_id, spec.torch_threads)
 
-    def policy(obs: Any) -> Any:
-        action, _ = agent.predict(obs, deterministic=True)
-        return action
+    def policy(obs_batch: np.ndarray) -> Any:
+        actions, _ = agent.predict(obs_batch, deterministic=True)
+        return actions
 
     evals: list[dict[str, Any]] = []
     last_episodes: list[dict[str, Any]] = []
 
-    def do_eval(step: int) -> None:
+    def do_eval(step: int, wall: float | None = None) -> None:
         nonlocal last_episodes
         t = time.perf_counter()
-        wall = clock.train_time()
-        metrics, last_episodes = evaluate(eval_env, policy, eval_seeds, goal_directed, shortest)
+        wall = clock.train_time() if wall is None else wall
+        metrics, last_episodes = evaluate(eval_envs, policy, eval_seeds, goal_directed, shortest)
         evals.append({"env_steps": int(step), "wall_time_s": wall, **metrics})
         clock.eval_time += time.perf_counter() - t
 
@@ -228,17 +231,11 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
     train_time = clock.train_time()
     clock.flush()
     if evals[-1]["env_steps"] != clock.count or clock.count == 0:
-        do_eval(clock.count)
-    eval_env.close()
+        do_eval(clock.count, train_time)
+    for env in eval_envs:
+        env.close()
+    # SB3 models carry their hyperparameters and torch thread count (see baselines.py).
     info = dict(getattr(agent, "facl_nav_info", {}) or {})
-    if "torch_threads" not in info:
-        try:
-            import sys
-
-            if "torch" in sys.modules:
-                info["torch_threads"] = int(sys.modules["torch"].get_num_threads())
-        except Exception:  # pragma: no cover - informational only
-            pass
     return {
         "env_steps": clock.count,
         "budget_exact": clock.count == spec.steps,

@@ -25,6 +25,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from facl_nav.bench.agents import get_agent
 from facl_nav.bench.backends import BACKENDS, run_local, run_ray
 from facl_nav.bench.runner import RunSpec
 
@@ -39,7 +40,20 @@ def plan_runs(
     scenario: str | None = None,
     torch_threads: int = 1,
 ) -> list[RunSpec]:
-    """Every (seed, env, agent) run, seed-major so that an early stop leaves balanced data."""
+    """Every (seed, env, agent) run, seed-major so that an early stop leaves balanced data.
+
+    Raises ValueError if ``steps`` is not a multiple of the env copies an agent steps at
+    once (PPO's 8, say): such a budget could not be met exactly, so agents would differ.
+    """
+    for env_id in env_ids:
+        for agent in agents:
+            multiple = get_agent(agent).step_multiple(env_id)
+            if steps % multiple:
+                raise ValueError(
+                    f"--steps must be a multiple of {multiple}: {agent} steps {multiple} env "
+                    f"copies at once on {env_id}, so it cannot stop exactly at {steps} steps "
+                    f"(try {steps - steps % multiple or multiple})"
+                )
     return [
         RunSpec(
             env_id=env_id,

@@ -1,0 +1,93 @@
+"""``facl-nav bench`` end to end on the real envs and agents, on a tiny budget."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from facl_nav.cli import main
+
+TINY = ["--seeds", "2", "--steps", "320", "--eval-every", "160", "--eval-episodes", "1"]
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["--env", "facl_nav/Nope-v0"],
+            "unknown env id 'facl_nav/Nope-v0'; allowed: facl_nav/Goal",
+        ),
+        (["--env", "all", "--agents", "facl,td3"], "unknown agent 'td3'; allowed: facl, ppo, dqn"),
+        (["--env", "all", "--agents", "ppo,ppo"], "agent listed twice"),
+        (["--env", "all", "--steps", "0"], "--steps: expected a positive integer (>= 1), got 0"),
+        (["--env", "all", "--seeds", "-2"], "--seeds: expected a positive integer (>= 1), got -2"),
+        (["--env", "all", "--eval-every", "x"], "--eval-every: expected a positive integer, got"),
+        (["--env", "all", "--workers", "0"], "--workers: expected a positive integer"),
+        (["--env", "all", "--backend", "slurm"], "invalid choice: 'slurm'"),
+        (["--env", "all", "--ray-address", "auto"], "--ray-address needs --backend ray"),
+        (["--env", "all", "--steps", "100"], "--steps must be a multiple of 8: ppo steps 8"),
+    ],
+)
+def test_bad_arguments_say_what_is_allowed(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = {"--steps": "16", "--eval-every": "8", "--out": str(tmp_path)}
+    for flag, value in base.items():
+        if flag not in argv:
+            argv = [*argv, flag, value]
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", *argv])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_bench_end_to_end_and_rerun(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "bench"
+    argv = ["bench", "--env", "all", "--agents", "facl,ppo,dqn", *TINY, "--out", str(out),
+            "--workers", "2", "--bootstrap-reps", "200"]  # fmt: skip
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "18/18 runs finished (0 reused, 18 executed)" in printed
+
+    records = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
+    assert len(records) == 18 and all(r["status"] == "ok" for r in records)
+    for r in records:
+        assert [e["env_steps"] for e in r["evals"]] == [0, 160, 320]
+        assert r["env_steps"] == 320
+        expected = "discrete" if r["spec"]["agent"] in ("ppo", "dqn") else "continuous"
+        assert r["env_kwargs"]["action_type"] == expected
+    # Same evaluation seeds for every agent.
+    assert len({tuple(r["eval_seeds"]) for r in records}) == 1
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["runs"]["ok"] == 18 and summary["runs"]["failed"] == []
+    assert summary["agents"] == ["facl", "ppo", "dqn"] and summary["reference_agent"] == "facl"
+    assert summary["torch_threads"] == [1]
+    goal = summary["final"]["facl_nav/GoalSeeking-v0"]["ppo"]
+    assert goal["n_seeds"] == 2 and 0.0 <= goal["success_rate"]["point"] <= 1.0
+    assert goal["env_steps"]["point"] == 320
+    assert summary["final"]["facl_nav/ObstacleAvoidance-v0"]["facl"]["spl"]["point"] is None
+    poi = summary["probability_of_improvement"]["success_rate"]
+    assert set(poi) == {"ppo", "dqn"} and set(poi["dqn"]["per_env"]) == set(summary["env_ids"])
+    curve = summary["curves"]["facl_nav/FusedNavigation-v0"]["dqn"]
+    assert curve["env_steps"] == [0, 160, 320] and len(curve["success_rate"]["iqm"]) == 3
+    assert summary["command"] == (
+        "facl-nav bench --env facl_nav/GoalSeeking-v0,facl_nav/ObstacleAvoidance-v0,"
+        f"facl_nav/FusedNavigation-v0 --agents facl,ppo,dqn {' '.join(TINY)} --out {out} "
+        "--workers 2 --backend local --torch-threads 1 --bootstrap-reps 200"
+    )
+
+    report = (out / "report.md").read_text()
+    for heading in ("## facl_nav/GoalSeeking-v0", "## All envs", "Probability that facl"):
+        assert heading in report
+    for png in summary["plots"]:
+        assert f"]({png})" in report
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert {"curves_steps.png", "curves_walltime.png"} <= set(summary["plots"])
+
+    # The same command again reuses every finished run.
+    assert main(argv) == 0
+    assert "18/18 runs finished (18 reused, 0 executed)" in capsys.readouterr().out
