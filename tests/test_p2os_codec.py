@@ -45,6 +45,13 @@ COMMAND_BYTES = [
     (Command.BUMPSTALL, 3, "FA FB 06 2C 3B 03 00 2F 3B"),
     (Command.SETV, 350, "FA FB 06 06 3B 5E 01 64 3C"),
     (Command.SETRV, 20, "FA FB 06 0A 3B 14 00 1E 3B"),
+    (Command.SETA, 300, "FA FB 06 05 3B 2C 01 31 3C"),
+    (Command.SETRA, 100, "FA FB 06 17 3B 64 00 7B 3B"),
+    (Command.HEAD, 90, "FA FB 06 0C 3B 5A 00 66 3B"),
+    (Command.DHEAD, -45, "FA FB 06 0D 1B 2D 00 3A 1B"),
+    (Command.MOVE, 500, "FA FB 06 08 3B F4 01 FC 3C"),
+    (Command.ROTATE, 30, "FA FB 06 09 3B 1E 00 27 3B"),
+    (Command.VEL2, 0x0A0A, "FA FB 06 20 3B 0A 0A 2A 45"),
     (0x10, "ab", "FA FB 07 10 2B 02 61 62 12 EE"),
 ]
 

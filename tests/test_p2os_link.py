@@ -218,6 +218,25 @@ CHILD = textwrap.dedent(
 )
 
 
+def test_unhandled_exception_at_exit_stops_the_robot(emulator: P2OSEmulator) -> None:
+    child = textwrap.dedent(
+        """
+        import sys
+        from facl_nav.p2os.link import P2OSLink
+        link = P2OSLink(sys.argv[1]).open()
+        link.set_velocity(250, 0)
+        link.wait_sip()
+        raise RuntimeError("bug in the user's program; link never closed")
+        """
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", child, emulator.url], capture_output=True, text=True, timeout=30
+    )
+    assert proc.returncode == 1 and "RuntimeError" in proc.stderr
+    assert wait_until(lambda: not emulator.model.is_open)
+    assert non_pulse(emulator.model)[-5:] == STOP_SEQUENCE
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_the_robot(emulator: P2OSEmulator, sig: int) -> None:
     proc = subprocess.Popen(
