@@ -1,0 +1,231 @@
+"""``facl-nav train`` and ``facl-nav eval``.
+
+``train`` learns FACL on one env and writes into ``--out``:
+
+* ``model.npz``: the agent (:meth:`facl_nav.agents.facl.FACL.save`);
+* ``monitor.csv``: one row per training episode (SB3 Monitor format);
+* ``learning_curve.png``: return and success / collision rates against steps;
+* ``trajectories.png``: paths during training (top row) and after it (bottom row, the
+  greedy policy on held-out episodes), as in the paper's figures 4, 7, 9 and 10;
+* ``memberships.png``: the fuzzy partitions of the inputs;
+* ``summary.json``: the command, parameters, timing and the after-training evaluation.
+
+``eval`` runs a saved model for K episodes (``env.reset(seed=seed + k)``) and reports the
+success, collision and timeout rates and the mean time to goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+#: Evaluation episodes use seeds from here on, away from any training seed.
+EVAL_SEED_BASE = 100_000
+AGENTS = ("facl",)
+
+
+def _json_arg(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not valid JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("expected a JSON object, e.g. '{\"gamma\": 0.95}'")
+    return value
+
+
+def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    kwargs = dict(args.env_kwargs or {})
+    kwargs.setdefault("action_type", "continuous")
+    if args.scenario is not None:
+        kwargs["scenario"] = args.scenario
+    return kwargs
+
+
+def _make_env(env_id: str, kwargs: dict[str, Any]) -> gym.Env:
+    import facl_nav  # noqa: F401  (registers the ids)
+
+    try:
+        return gym.make(env_id, **kwargs)
+    except gym.error.Error as exc:
+        raise SystemExit(f"facl-nav: cannot make env {env_id!r}: {exc}") from None
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``train`` and ``eval`` to the ``facl-nav`` command line."""
+    train = subparsers.add_parser(
+        "train", help="train an agent, write the model, logs and plots",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )  # fmt: skip
+    train.add_argument("--env", default="facl_nav/FusedNavigation-v0", help="env id")
+    train.add_argument("--agent", default="facl", choices=AGENTS, help="the learner")
+    train.add_argument("--steps", type=int, default=60_000, help="env steps to learn from")
+    train.add_argument("--seed", type=int, default=0, help="seed of the agent and the env")
+    train.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder")
+    train.add_argument("--scenario", default=None, help="scenario name or 'random'")
+    train.add_argument("--env-kwargs", type=_json_arg, default=None, help="JSON for gym.make")
+    train.add_argument(
+        "--params", type=_json_arg, default=None, help="JSON of FACL parameter overrides"
+    )
+    train.add_argument(
+        "--eval-episodes", type=int, default=20, help="greedy episodes after training"
+    )
+    train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    train.set_defaults(func=train_command)
+
+    ev = subparsers.add_parser("eval", help="evaluate a saved model for K episodes")
+    ev.add_argument("--model", type=Path, required=True, help="a model.npz from train")
+    ev.add_argument("--env", default=None, help="env id (default: the model's)")
+    ev.add_argument("--episodes", type=int, default=100, help="number of episodes K")
+    ev.add_argument("--seed", type=int, default=EVAL_SEED_BASE, help="seed of episode 0")
+    ev.add_argument("--scenario", default=None, help="scenario name or 'random'")
+    ev.add_argument("--env-kwargs", type=_json_arg, default=None, help="JSON for gym.make")
+    ev.add_argument("--stochastic", action="store_true", help="keep exploration on")
+    ev.add_argument("--json", type=Path, default=None, help="also write the metrics here")
+    ev.set_defaults(func=eval_command)
+
+
+def evaluate_agent(
+    agent: Any, env: gym.Env, seeds: list[int], deterministic: bool = True
+) -> tuple[dict[str, Any], list[Any]]:
+    """Run one episode per seed; returns (summary metrics, [(EpisodeResult, Path2D)])."""
+    from facl_nav.agents.plots import Path2D
+    from facl_nav.bench.metrics import is_goal_directed, run_episode, summarize
+
+    env_id = getattr(env.spec, "id", None)
+    goal_directed = is_goal_directed(env_id, env)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return agent.predict(obs, deterministic=deterministic)[0]
+
+    runs = []
+    for seed in seeds:
+        result = run_episode(env, policy, seed, goal_directed)
+        xy = np.asarray(env.unwrapped.path, dtype=float)
+        label = f"seed {seed}: {result.outcome}"
+        runs.append((result, Path2D(xy, env.unwrapped.scenario, result.outcome, label)))
+    return summarize([r for r, _ in runs], goal_directed), runs
+
+
+def _print_metrics(title: str, metrics: dict[str, Any]) -> None:
+    ttg = metrics.get("mean_time_to_goal_s")
+    print(
+        f"{title}: success {metrics['success_rate']:.1%}, collision"
+        f" {metrics['collision_rate']:.1%}, timeout {metrics['timeout_rate']:.1%},"
+        f" time to goal {'n/a' if ttg is None else f'{ttg:.1f} s'}"
+        f" ({metrics['episodes']} episodes)"
+    )
+
+
+def train_command(args: argparse.Namespace) -> int:
+    """``facl-nav train``: see the module docstring."""
+    from facl_nav.agents.facl import FACL
+    from facl_nav.agents.fis import plot_partitions
+    from facl_nav.agents.monitor import EpisodeMonitor
+    from facl_nav.agents.plots import Path2D, panels_of, plot_learning_curve, plot_trajectories
+
+    if args.steps < 1:
+        raise SystemExit("facl-nav train: --steps must be >= 1")
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    kwargs = _env_kwargs(args)
+    env = EpisodeMonitor(_make_env(args.env, kwargs), out / "monitor.csv")
+    try:
+        agent = FACL(env, seed=args.seed, **(args.params or {}))
+    except (TypeError, ValueError) as exc:
+        raise SystemExit(f"facl-nav train: {exc}") from None
+    print(f"{agent!r} on {args.env}, {args.steps} steps, seed {args.seed}")
+
+    training_paths: list[Path2D] = []
+
+    def record(locals_: dict[str, Any], globals_: dict[str, Any]) -> bool:
+        if locals_["action"] is None:  # an episode just ended
+            info = locals_["info"]
+            outcome = (
+                "success" if locals_["terminated"] and info.get("is_success")
+                else "collision" if info.get("collision")
+                else "timeout"
+            )  # fmt: skip
+            n = len(training_paths) + 1
+            training_paths.append(
+                Path2D(np.asarray(env.unwrapped.path, float), env.unwrapped.scenario,
+                       outcome, f"episode {n} ({outcome})")
+            )  # fmt: skip
+        return True
+
+    t0 = time.perf_counter()
+    agent.learn(args.steps, callback=record, progress_bar=not args.no_progress)
+    train_s = time.perf_counter() - t0
+    model_path = agent.save(out / "model.npz")
+    env.close()
+
+    eval_env = _make_env(args.env, kwargs)
+    seeds = [EVAL_SEED_BASE + k for k in range(max(args.eval_episodes, 0))]
+    metrics, runs = evaluate_agent(agent, eval_env, seeds) if seeds else ({}, [])
+    eval_env.close()
+
+    name = args.env.split("/")[-1]
+    plot_learning_curve(env.rows, out / "learning_curve.png", f"FACL on {name}, seed {args.seed}")
+    rows = [panels_of(training_paths, "during training")]
+    if runs:
+        rows.append(panels_of([p for _, p in runs], "after training"))
+    plot_trajectories(rows, out / "trajectories.png", f"FACL on {name}: paths")
+    plot_partitions(agent.fis, out / "memberships.png", f"FACL {agent.task_name}: {agent.fis!r}")
+
+    summary = {
+        "command": " ".join(["facl-nav", *sys.argv[1:]]) if sys.argv else "",
+        "env": args.env,
+        "env_kwargs": kwargs,
+        "agent": args.agent,
+        "steps": args.steps,
+        "seed": args.seed,
+        "params": json.loads(json.dumps(agent._meta()["params"])),
+        "train_seconds": round(train_s, 3),
+        "steps_per_second": round(args.steps / train_s, 1),
+        "training_episodes": len(agent.episodes),
+        "eval_seeds": seeds,
+        "eval": metrics,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"trained in {train_s:.1f} s ({args.steps / train_s:.0f} steps/s); model {model_path}")
+    if metrics:
+        _print_metrics("after training", metrics)
+    print(f"wrote {out}/: model.npz monitor.csv learning_curve.png trajectories.png"
+          " memberships.png summary.json")  # fmt: skip
+    return 0
+
+
+def eval_command(args: argparse.Namespace) -> int:
+    """``facl-nav eval``: see the module docstring."""
+    from facl_nav.agents.facl import FACL, FACLFileError
+
+    if args.episodes < 1:
+        raise SystemExit("facl-nav eval: --episodes must be >= 1")
+    try:
+        agent = FACL.load(args.model)
+    except FACLFileError as exc:
+        raise SystemExit(f"facl-nav eval: {exc}") from None
+    env_id = args.env or agent.env_id
+    if env_id is None:
+        raise SystemExit("facl-nav eval: the model does not name its env; pass --env")
+    env = _make_env(env_id, _env_kwargs(args))
+    try:
+        agent.set_env(env)
+    except FACLFileError as exc:
+        raise SystemExit(f"facl-nav eval: {exc}") from None
+    seeds = [args.seed + k for k in range(args.episodes)]
+    metrics, _ = evaluate_agent(agent, env, seeds, deterministic=not args.stochastic)
+    env.close()
+    _print_metrics(f"{args.model} on {env_id}", metrics)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        record = {"model": str(args.model), "env": env_id, "seeds": seeds, **metrics}
+        args.json.write_text(json.dumps(record, indent=2) + "\n")
+    return 0
