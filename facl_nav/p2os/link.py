@@ -514,10 +514,10 @@ class P2OSLink:
             raise ValueError(f"non-finite velocity command ({trans_mm_s}, {rot_deg_s})")
         v = int(round(min(max(trans_mm_s, -self.max_trans_mm_s), self.max_trans_mm_s)))
         w = int(round(min(max(rot_deg_s, -self.max_rot_deg_s), self.max_rot_deg_s)))
+        self._last_setpoint = time.monotonic()  # before the setpoint: the guard reads both
         self.send(Command.VEL, v)
         self.send(Command.RVEL, w)
         self._setpoint = (v, w)
-        self._last_setpoint = time.monotonic()
         return v, w
 
     def halt(self) -> None:
