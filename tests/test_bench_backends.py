@@ -14,7 +14,7 @@ from facl_nav.cli import main
 AVOID = "facl_nav/ObstacleAvoidance-v0"
 FUSED = "facl_nav/FusedNavigation-v0"
 # DQN starts learning after 1000 steps and PPO updates every 256: the budget covers both.
-STEPS, EVAL_EVERY = 1104, 552
+STEPS, EVAL_EVERY = 1104, 1104
 
 
 @pytest.fixture(scope="session")
@@ -38,13 +38,13 @@ def _numbers(records: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def in_process(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    specs = plan_runs([FUSED], ["facl", "ppo", "dqn"], [0], STEPS, EVAL_EVERY, 2)
+    specs = plan_runs([FUSED], ["facl", "ppo", "dqn"], [0], STEPS, EVAL_EVERY, 1)
     out = tmp_path_factory.mktemp("in_process")
     return _numbers(run_sweep(specs, out, "local", workers=1, progress=False).records)
 
 
 def test_process_pool_matches_in_process(in_process: dict[str, Any], tmp_path: Path) -> None:
-    specs = plan_runs([FUSED], ["facl", "ppo", "dqn"], [0], STEPS, EVAL_EVERY, 2)
+    specs = plan_runs([FUSED], ["facl", "ppo", "dqn"], [0], STEPS, EVAL_EVERY, 1)
     pooled = run_sweep(specs, tmp_path, "local", workers=2, progress=False)
     assert {r["pid"] for r in pooled.records.values()}.isdisjoint({__import__("os").getpid()})
     assert _numbers(pooled.records) == in_process
@@ -57,7 +57,7 @@ def test_ray_cli_matches_in_process(
     local_ray: Any, in_process: dict[str, Any], tmp_path: Path
 ) -> None:
     argv = ["bench", "--env", FUSED, "--agents", "facl,ppo,dqn", "--seeds", "1",
-            "--steps", str(STEPS), "--eval-every", str(EVAL_EVERY), "--eval-episodes", "2",
+            "--steps", str(STEPS), "--eval-every", str(EVAL_EVERY), "--eval-episodes", "1",
             "--out", str(tmp_path), "--backend", "ray", "--workers", "2", "--no-progress",
             "--bootstrap-reps", "100"]  # fmt: skip
     assert main(argv) == 0

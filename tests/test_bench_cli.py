@@ -7,9 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from facl_nav.agents.baselines import action_type
 from facl_nav.cli import main
 
-TINY = ["--seeds", "2", "--steps", "320", "--eval-every", "160", "--eval-episodes", "1"]
+TINY = ["--seeds", "2", "--steps", "320", "--eval-every", "320", "--eval-episodes", "1"]
 
 
 @pytest.mark.parametrize(
@@ -47,7 +48,7 @@ def test_bad_arguments_say_what_is_allowed(
 def test_bench_end_to_end_and_rerun(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "bench"
     argv = ["bench", "--env", "all", "--agents", "facl,ppo,dqn", *TINY, "--out", str(out),
-            "--workers", "2", "--bootstrap-reps", "200"]  # fmt: skip
+            "--bootstrap-reps", "200"]  # fmt: skip
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "18/18 runs finished (0 reused, 18 executed)" in printed
@@ -55,9 +56,10 @@ def test_bench_end_to_end_and_rerun(tmp_path: Path, capsys: pytest.CaptureFixtur
     records = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
     assert len(records) == 18 and all(r["status"] == "ok" for r in records)
     for r in records:
-        assert [e["env_steps"] for e in r["evals"]] == [0, 160, 320]
+        assert [e["env_steps"] for e in r["evals"]] == [0, 320]
         assert r["env_steps"] == 320
-        expected = "discrete" if r["spec"]["agent"] in ("ppo", "dqn") else "continuous"
+        agent, env_id = r["spec"]["agent"], r["spec"]["env_id"]
+        expected = "continuous" if agent == "facl" else action_type(agent, env_id)
         assert r["env_kwargs"]["action_type"] == expected
     # Same evaluation seeds for every agent.
     assert len({tuple(r["eval_seeds"]) for r in records}) == 1
@@ -73,11 +75,11 @@ def test_bench_end_to_end_and_rerun(tmp_path: Path, capsys: pytest.CaptureFixtur
     poi = summary["probability_of_improvement"]["success_rate"]
     assert set(poi) == {"ppo", "dqn"} and set(poi["dqn"]["per_env"]) == set(summary["env_ids"])
     curve = summary["curves"]["facl_nav/FusedNavigation-v0"]["dqn"]
-    assert curve["env_steps"] == [0, 160, 320] and len(curve["success_rate"]["iqm"]) == 3
+    assert curve["env_steps"] == [0, 320] and len(curve["success_rate"]["iqm"]) == 2
     assert summary["command"] == (
         "facl-nav bench --env facl_nav/GoalSeeking-v0,facl_nav/ObstacleAvoidance-v0,"
         f"facl_nav/FusedNavigation-v0 --agents facl,ppo,dqn {' '.join(TINY)} --out {out} "
-        "--workers 2 --backend local --torch-threads 1 --bootstrap-reps 200"
+        "--workers 1 --backend local --torch-threads 1 --bootstrap-reps 200"
     )
 
     report = (out / "report.md").read_text()

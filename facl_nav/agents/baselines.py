@@ -5,8 +5,9 @@ Everything an SB3 baseline needs to be compared fairly with FACL lives here:
 * :data:`HYPERPARAMS`, one table: algorithm -> env id -> constructor keyword arguments.
   The starting points are rl-baselines3-zoo's classic-control settings (``hyperparams/*.yml``
   of the zoo); what we changed and why is written next to each entry.
-* :data:`ACTION_TYPES`: the env action variant each algorithm uses (``action_type=`` kwarg of
-  the facl-nav envs). DQN needs ``"discrete"``; SAC needs ``"continuous"``.
+* :data:`ACTION_TYPES`: the env action variant each algorithm uses on each task
+  (``action_type=`` kwarg of the facl-nav envs). DQN needs ``"discrete"``; SAC needs
+  ``"continuous"``.
 * :func:`configure_torch`: torch's thread count is fixed explicitly (and returned, so that
   callers record it); results are reproducible for a given seed and thread count.
 * :func:`make_baseline`: builds the model on CPU (``device="cpu"``) over a ``DummyVecEnv``
@@ -20,10 +21,21 @@ Observations are rescaled to [-1, 1] from the env's finite Box bounds with Gymna
 training and the evaluation env alike. It replaces the zoo's ``normalize: true``
 (``VecNormalize``), whose running statistics would have to be carried into evaluation.
 
-PPO uses the discrete action variant. Measured on the three tasks (see
-``benchmarks/RESULTS.md``), it learned faster with the paper's discrete action sets than
-with the continuous Box and a Gaussian policy, so that is the variant we document as its
-best; the table value can be changed per task with ``ACTION_TYPES``.
+PPO's action variant is chosen per task from a small measurement (2 seeds, 24 000 env
+steps, 10 held-out evaluation episodes, the table's hyperparameters; final evaluation):
+
+=============  =============================  ==============================
+task           discrete (paper's action set)  continuous (Box, Gaussian)
+=============  =============================  ==============================
+goal seeking   success 0, 0; return 85, 287   success 0, 0; return 44, 56
+avoidance      success 1, 1; return 809, 682  success 1, 1; return 638, 622
+               (at 18 000 steps)              (at 18 000 steps)
+fusion         success 0.0, 0.1              success 0.2, 0.2
+=============  =============================  ==============================
+
+so PPO uses ``discrete`` on goal seeking and avoidance and ``continuous`` on fusion
+(:data:`ACTION_TYPES`). Two seeds are weak evidence; rerun ``facl-nav bench`` with both
+variants before relying on the choice.
 """
 
 from __future__ import annotations
@@ -43,13 +55,26 @@ TASK_IDS = (GOAL, AVOID, FUSED)
 #: Default torch intra-op threads per run (one run per core on a 2-core machine).
 DEFAULT_TORCH_THREADS = 1
 
-#: Env action variant per algorithm.
-ACTION_TYPES: dict[str, str] = {
+#: Env action variant per algorithm and task (see the module docstring for PPO's choice).
+ACTION_TYPES: dict[str, dict[str, str]] = {
+    "ppo": {GOAL: "discrete", AVOID: "discrete", FUSED: "continuous"},
+    "dqn": {task: "discrete" for task in TASK_IDS},
+    "a2c": {task: "discrete" for task in TASK_IDS},
+    "sac": {task: "continuous" for task in TASK_IDS},
+}
+#: Variant for an env id not in the table.
+DEFAULT_ACTION_TYPES: dict[str, str] = {
     "ppo": "discrete",
     "dqn": "discrete",
     "a2c": "discrete",
     "sac": "continuous",
 }
+
+
+def action_type(algo: str, env_id: str | None) -> str:
+    """The env ``action_type`` that ``algo`` uses on ``env_id``."""
+    key = _check_algo(algo)
+    return ACTION_TYPES[key].get(env_id or "", DEFAULT_ACTION_TYPES[key])
 
 
 def _linear(start: float) -> Callable[[float], float]:
@@ -245,7 +270,7 @@ def make_baseline(
     key = _check_algo(algo)
     if isinstance(env, str):
         env_id = env_id or env
-        kwargs = {"action_type": ACTION_TYPES[key], **(env_kwargs or {})}
+        kwargs = {"action_type": action_type(key, env), **(env_kwargs or {})}
         ident = env
 
         def factory() -> gym.Env:

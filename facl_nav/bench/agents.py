@@ -58,9 +58,9 @@ def _facl_learn(agent: Any, steps: int) -> None:
 # --- Stable-Baselines3 ------------------------------------------------------------------
 def _sb3_entry(algo: str) -> AgentEntry:
     def action_type(env_id: str) -> str:
-        from facl_nav.agents.baselines import ACTION_TYPES
+        from facl_nav.agents.baselines import action_type as table_action_type
 
-        return ACTION_TYPES[algo]
+        return table_action_type(algo, env_id)
 
     def build(make_env: EnvFactory, seed: int, env_id: str, torch_threads: int) -> Any:
         from facl_nav.agents.baselines import make_baseline

@@ -21,11 +21,13 @@ Fairness, per run:
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
 import platform
 import random
+import subprocess
 import time
 import traceback
 from collections.abc import Callable
@@ -110,6 +112,7 @@ def hardware_info() -> dict[str, Any]:
         "numpy": np.__version__,
         "gymnasium": gym.__version__,
         "facl_nav": facl_nav.__version__,
+        "facl_nav_commit": _cached_commit(),
     }
     try:
         import stable_baselines3
@@ -120,6 +123,31 @@ def hardware_info() -> dict[str, Any]:
     except ImportError:  # pragma: no cover - the baselines extra is not installed
         pass
     return info
+
+
+def _git_commit() -> str | None:
+    """The commit of the facl_nav checkout (``+dirty`` if it has local changes), or None."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(facl_nav.__file__)))
+    try:
+        head = subprocess.run(
+            ["git", "-C", root, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(
+            ["git", "-C", root, "status", "--porcelain", "--untracked-files=no", "facl_nav"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+        return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+@functools.lru_cache(maxsize=1)
+def _cached_commit() -> str | None:
+    return _git_commit()
 
 
 def _cpu_model() -> str:

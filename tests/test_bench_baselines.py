@@ -1,0 +1,67 @@
+"""The SB3 side of the benchmark: the hyperparameter table and the model factory."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import facl_nav  # noqa: F401  (registers the env ids)
+from facl_nav.agents import baselines
+
+
+def test_table_covers_every_algorithm_and_task() -> None:
+    for algo in baselines.ALGORITHMS:
+        assert set(baselines.HYPERPARAMS[algo]) == set(baselines.TASK_IDS)
+        for env_id in baselines.TASK_IDS:
+            params = baselines.hyperparameters(algo, env_id)
+            json.dumps(baselines.describe_hyperparameters(params))  # recordable
+            assert baselines.action_type(algo, env_id) in ("discrete", "continuous")
+    assert {baselines.action_type("dqn", t) for t in baselines.TASK_IDS} == {"discrete"}
+    assert {baselines.action_type("sac", t) for t in baselines.TASK_IDS} == {"continuous"}
+    # DQN is not run with SB3's defaults (which do not learn small tasks).
+    dqn = baselines.hyperparameters("dqn", baselines.GOAL)
+    assert dqn["learning_starts"] == 1000 and dqn["train_freq"] == 16
+    assert dqn["target_update_interval"] == 600
+    # A copy: editing it does not edit the table.
+    dqn["train_freq"] = 1
+    assert baselines.hyperparameters("dqn", baselines.GOAL)["train_freq"] == 16
+
+
+def test_linear_schedule_is_recorded_by_name() -> None:
+    params = baselines.hyperparameters("ppo", baselines.AVOID)
+    assert params["learning_rate"](1.0) == pytest.approx(1e-3)
+    assert params["learning_rate"](0.5) == pytest.approx(5e-4)
+    assert baselines.describe_hyperparameters(params)["learning_rate"] == "lin_0.001"
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn", "a2c", "sac"])
+def test_make_baseline_on_cpu_with_fixed_threads(algo: str) -> None:
+    model = baselines.make_baseline(algo, baselines.FUSED, seed=3, torch_threads=1)
+    assert str(model.device) == "cpu"
+    info = model.facl_nav_info
+    assert info["torch_threads"] == 1 and info["env_id"] == baselines.FUSED
+    assert model.get_env().num_envs == baselines.hyperparameters(algo, baselines.FUSED)["n_envs"]
+    expected = gym.spaces.Discrete if baselines.action_type(algo, baselines.FUSED) == "discrete" \
+        else gym.spaces.Box  # fmt: skip
+    assert isinstance(model.action_space, expected)
+    # Observations are rescaled to [-1, 1].
+    assert np.all(model.observation_space.low == -1) and np.all(model.observation_space.high == 1)
+
+
+def test_make_baseline_errors() -> None:
+    with pytest.raises(ValueError, match="unknown SB3 algorithm 'td3'; allowed: ppo, dqn"):
+        baselines.make_baseline("td3", baselines.GOAL, seed=0)
+    env = gym.make(baselines.AVOID, action_type="discrete")
+    with pytest.raises(ValueError, match="n_envs > 1"):
+        baselines.make_baseline("ppo", env, seed=0, n_envs=2)
+    with pytest.raises(ValueError, match="torch threads"):
+        baselines.configure_torch(0)
+
+
+def test_stop_at_budget_is_exact() -> None:
+    model = baselines.make_baseline("dqn", baselines.AVOID, seed=0)
+    model.learn(total_timesteps=10_000, callback=baselines.stop_at_budget(37))
+    assert model.num_timesteps == 37
