@@ -63,9 +63,9 @@ def test_rule_counts_follow_the_paper() -> None:
 
 
 def test_only_the_expected_rules_fire_worked_by_hand() -> None:
-    fis = make_fis("goal_seeking")  # theta: right/ahead/left at -10/0/10 deg; rho 0.5/3 m
-    # theta = 5 deg: ahead 0.5, left 0.5; rho = 1.125 m: near 0.75, far 0.25
-    rules, phi = fis.active([math.radians(5.0), 1.125])
+    fis = make_fis("goal_seeking")  # theta: right/ahead/left at -1/0/1 deg; rho 0.5/3 m
+    # theta = 0.5 deg: ahead 0.5, left 0.5; rho = 1.125 m: near 0.75, far 0.25
+    rules, phi = fis.active([math.radians(0.5), 1.125])
     got = dict(zip(rules.tolist(), phi.tolist()))
     # rule index = 2 * theta_set + rho_set
     expected = {2: 0.375, 3: 0.125, 4: 0.375, 5: 0.125}

@@ -262,11 +262,15 @@ _DEG = math.pi / 180.0
 
 #: The peaks of every input (m or rad), per set; the choices and their reasons:
 #:
-#: * ``theta_rb`` (goal bearing, rad, + on the left): right / ahead / left at -10, 0, +10 deg.
-#:   The paper's reward pays "aligned and moving" only within +-1 deg, and the robot turns at
-#:   most 20 deg/s, so the "ahead" triangle is narrow: beyond 10 deg the goal is fully to one
-#:   side (turn on the spot), inside it the blend acts like a proportional heading control
-#:   (20 deg/s at 10 deg, a time constant of 0.5 s) and the translation fades in.
+#: * ``theta_rb`` (goal bearing, rad, + on the left), right / ahead / left. Goal seeking:
+#:   peaks at -1, 0, +1 deg, the reward's "aligned" band: outside it every step that moves
+#:   is punished and turning on the spot towards the goal is paid, so the side rules (turn,
+#:   do not move) own everything beyond 1 deg and the "ahead" rule (move) only the band
+#:   where moving is paid. (Measured: with peaks at 10 deg the "ahead" rule learned to stop,
+#:   since most of its support punishes moving.) Fusion: peaks at -45, 0, +45 deg. The
+#:   frontal law never stops the robot, so the fused goal term pays only alignment within
+#:   1 deg; a wide "ahead" set gives the critic a value that grows as the robot turns
+#:   towards the goal, the only signal that rewards turning before the 1 deg band.
 #: * ``rho_b`` (goal distance, m): near / far at 0.5 and 3 m (the goal radius is 0.3 m).
 #: * avoidance side groups ``min_d90_d50``, ``min_g90_g50`` (m): near / medium / far at
 #:   0.35, 0.8 and 1.6 m. A side sonar reads about 0.11 m at contact; at 0.35 m/s and
@@ -279,7 +283,7 @@ _DEG = math.pi / 180.0
 #:   goal term of the fused reward decides.
 BREAKPOINTS: dict[str, dict[str, tuple[float, ...]]] = {
     "goal_seeking": {
-        "theta_rb": (-10 * _DEG, 0.0, 10 * _DEG),
+        "theta_rb": (-1 * _DEG, 0.0, 1 * _DEG),
         "rho_b": (0.5, 3.0),
     },
     "obstacle_avoidance": {
@@ -293,7 +297,7 @@ BREAKPOINTS: dict[str, dict[str, tuple[float, ...]]] = {
         "min_d30_d10": (0.5, 1.8),
         "min_g10_g30": (0.5, 1.8),
         "min_g90_g50": (0.35, 0.8, 1.6),
-        "theta_rb": (-10 * _DEG, 0.0, 10 * _DEG),
+        "theta_rb": (-45 * _DEG, 0.0, 45 * _DEG),
         "rho_b": (0.5, 3.0),
     },
 }
