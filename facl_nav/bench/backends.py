@@ -123,8 +123,11 @@ def run_local(
                 on_result(spec, record)
         _drain(progress_queue, on_progress)
     except BaseException:
+        # Interrupted (or the parent failed): drop queued runs and stop the running ones;
+        # every run that ended is already written by on_result.
+        workers_alive = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
-        for proc in list(getattr(pool, "_processes", {}).values()):
+        for proc in workers_alive:
             if proc.is_alive():
                 proc.terminate()
         raise

@@ -225,9 +225,21 @@ def _fmt(iv: dict[str, Any], metric: str) -> str:
     return f"{p:.2f} [{lo:.2f}, {hi:.2f}]"
 
 
-def render_markdown(summary: dict[str, Any], plots: Sequence[str] = ()) -> str:
-    """report.md: configuration, final tables, aggregate, probability of improvement, plots."""
-    lines = ["# facl-nav benchmark", ""]
+def render_markdown(
+    summary: dict[str, Any],
+    plots: Sequence[str | Path] = (),
+    title: str = "facl-nav benchmark",
+    level: int = 1,
+    image_dir: str = "",
+) -> str:
+    """report.md: configuration, final tables, aggregate, probability of improvement, plots.
+
+    ``level`` is the heading level of the title (sections are one deeper); plots are linked
+    as ``image_dir + file name``.
+    """
+    h1 = "#" * level
+    h2 = "#" * (level + 1)
+    lines = [f"{h1} {title}", ""]
     if summary.get("command"):
         lines += ["Command:", "", "```", summary["command"], "```", ""]
     cfg = summary.get("config", {})
@@ -242,6 +254,14 @@ def render_markdown(summary: dict[str, Any], plots: Sequence[str] = ()) -> str:
         f"SB3 {hw.get('stable_baselines3', 'n/a')}; torch threads per run: "
         f"{summary.get('torch_threads') or 'n/a'}."
     )
+    if hw.get("facl_nav_commit"):
+        lines[-1] += f" facl-nav commit {hw['facl_nav_commit']}."
+    if summary.get("sweep_wall_time_s") is not None:
+        lines[-1] += (
+            f" Sweep wall time {summary['sweep_wall_time_s']:.0f} s for "
+            f"{summary.get('executed_runs', '?')} executed run(s)"
+            f" ({summary.get('skipped_runs', 0)} reused)."
+        )
     runs = summary["runs"]
     lines += [
         "",
@@ -256,7 +276,7 @@ def render_markdown(summary: dict[str, Any], plots: Sequence[str] = ()) -> str:
     ]
     cols = list(FINAL_METRICS)
     for env_id, by_agent in summary["final"].items():
-        lines += [f"## {env_id}", ""]
+        lines += [f"{h2} {env_id}", ""]
         lines.append("| agent | seeds | " + " | ".join(LABELS[c] for c in cols) + " |")
         lines.append("|---|---|" + "---|" * len(cols))
         for agent, row in by_agent.items():
@@ -264,7 +284,7 @@ def render_markdown(summary: dict[str, Any], plots: Sequence[str] = ()) -> str:
             lines.append(f"| {agent} | {row['n_seeds']} | {cells} |")
         lines.append("")
     if len(summary["env_ids"]) > 1:
-        lines += ["## All envs (IQM stratified by env)", ""]
+        lines += [f"{h2} All envs (IQM stratified by env)", ""]
         mcols = list(METRICS)
         lines.append("| agent | " + " | ".join(LABELS[c] for c in mcols) + " |")
         lines.append("|---|" + "---|" * len(mcols))
@@ -275,7 +295,7 @@ def render_markdown(summary: dict[str, Any], plots: Sequence[str] = ()) -> str:
     ref = summary.get("reference_agent")
     if poi and any(poi.values()):
         lines += [
-            f"## Probability that {ref} improves on each baseline",
+            f"{h2} Probability that {ref} improves on each baseline",
             "",
             f"P({ref} run > baseline run), ties counted 1/2, at the final evaluation; "
             "0.5 means no difference. [95 % stratified-bootstrap interval]",
@@ -290,12 +310,12 @@ def render_markdown(summary: dict[str, Any], plots: Sequence[str] = ()) -> str:
                 lines.append(f"| {LABELS[metric]} | {base} | " + " | ".join(cells) + " |")
         lines.append("")
     if runs["failed"]:
-        lines += ["## Failed runs", ""]
+        lines += [f"{h2} Failed runs", ""]
         for f in runs["failed"]:
             lines.append(f"- `{f['run_id']}`: {f['error_type']}: {f['error']}")
         lines.append("")
     if plots:
-        lines += ["## Plots", ""]
+        lines += [f"{h2} Plots", ""]
         for p in plots:
-            lines += [f"![{Path(p).stem}]({Path(p).name})", ""]
+            lines += [f"![{Path(p).stem}]({image_dir}{Path(p).name})", ""]
     return "\n".join(lines)

@@ -1,0 +1,113 @@
+"""The report of a sweep and the RESULTS.md section written by benchmarks/bench_compare.py."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from facl_nav.bench.report import render_markdown, summarize
+from facl_nav.bench.runner import RunSpec
+
+AVOID = "facl_nav/ObstacleAvoidance-v0"
+GOAL = "facl_nav/GoalSeeking-v0"
+
+
+def _record(spec: RunSpec, success: list[float], ret: list[float]) -> dict[str, Any]:
+    evals = [
+        {"env_steps": i * 10, "wall_time_s": float(i), "success_rate": s, "collision_rate": 1 - s,
+         "timeout_rate": 0.0, "mean_time_to_goal_s": 5.0 if s else None,
+         "spl": s / 2 if spec.env_id == GOAL else None, "mean_return": r}
+        for i, (s, r) in enumerate(zip(success, ret, strict=True))
+    ]  # fmt: skip
+    return {
+        "run_id": spec.run_id,
+        "spec": spec.to_dict(),
+        "status": "ok",
+        "evals": evals,
+        "final": evals[-1],
+        "env_steps": evals[-1]["env_steps"],
+        "train_wall_time_s": evals[-1]["wall_time_s"],
+        "agent_info": {"torch_threads": 1} if spec.agent != "facl" else {},
+        "hardware": {"processor": "test cpu", "cpu_count": 2},
+    }
+
+
+@pytest.fixture
+def sweep() -> tuple[list[RunSpec], dict[str, dict[str, Any]]]:
+    specs, records = [], {}
+    for env_id in (GOAL, AVOID):
+        for agent in ("facl", "ppo"):
+            for seed in range(4):
+                spec = RunSpec(env_id, agent, seed, steps=20, eval_every=10, eval_episodes=2)
+                specs.append(spec)
+                good = agent == "facl"
+                final = 1.0 if good else 0.5 * (seed % 2)
+                records[spec.run_id] = _record(spec, [0.0, 0.5, final], [0.0, 1.0, 10.0 + seed])
+    return specs, records
+
+
+def test_summary_statistics(sweep: Any) -> None:
+    specs, records = sweep
+    missing = specs[-1]
+    del records[missing.run_id]
+    s = summarize(specs, records, reps=300)
+    assert s["reference_agent"] == "facl"
+    assert s["runs"] == {"total": 16, "ok": 15, "failed": [], "missing": [missing.run_id]}
+    facl_goal = s["final"][GOAL]["facl"]
+    assert facl_goal["success_rate"] == {"point": 1.0, "low": 1.0, "high": 1.0, "n": 4}
+    assert facl_goal["mean_return"]["point"] == pytest.approx(11.5)  # IQM of 10..13
+    assert facl_goal["env_steps"]["point"] == 20
+    assert s["final"][AVOID]["ppo"]["n_seeds"] == 3
+    assert s["final"][AVOID]["facl"]["spl"]["point"] is None  # undefined on avoidance
+    # FACL's success (1.0) beats PPO's (0 or 0.5) in every pair.
+    poi = s["probability_of_improvement"]["success_rate"]["ppo"]
+    assert poi["per_env"][GOAL]["point"] == 1.0 and poi["all"]["point"] == 1.0
+    # Returns 10..13 against 10..13 on goal seeking (0.5) and against 10..12 on avoidance
+    # (7.5 wins of 12 pairs): the average over envs is 0.5625.
+    ret = s["probability_of_improvement"]["mean_return"]["ppo"]
+    assert ret["per_env"][GOAL]["point"] == 0.5
+    assert ret["per_env"][AVOID]["point"] == pytest.approx(7.5 / 12)
+    assert ret["all"]["point"] == pytest.approx(0.5625)
+    curve = s["curves"][GOAL]["ppo"]
+    assert curve["env_steps"] == [0, 10, 20] and curve["wall_time_s"] == [0.0, 1.0, 2.0]
+    assert curve["success_rate"]["iqm"][:2] == [0.0, 0.5]
+    assert s["torch_threads"] == [1]
+    md = render_markdown(s, ["curves_steps.png"])
+    assert "| facl | 4 | 1.00 [1.00, 1.00] |" in md
+    assert "![curves_steps](curves_steps.png)" in md and "1 missing" in md
+
+
+def _load_bench_compare() -> Any:
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_compare.py"
+    spec = importlib.util.spec_from_file_location("bench_compare", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_bench_compare_record_writes_only_its_section(
+    sweep: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from facl_nav.bench.benchmark import write_outputs
+
+    specs, records = sweep
+    out = tmp_path / "out"
+    write_outputs(out, specs, records, extra={"command": "facl-nav bench ..."}, reps=200)
+    bc = _load_bench_compare()
+    results = tmp_path / "RESULTS.md"
+    results.write_text("# Recorded results\n\n## Someone else's section\n\nkept\n")
+    monkeypatch.setattr(bc, "RESULTS", results)
+    monkeypatch.setattr(bc, "PLOTS_DIR", tmp_path / "results" / "bench_compare")
+    bc.record(str(out))
+    bc.record(str(out))  # idempotent: the section is replaced, not appended twice
+    text = results.read_text()
+    assert text.startswith("# Recorded results\n\n## Someone else's section\n\nkept\n")
+    assert text.count(bc.START) == 1 and text.count(bc.END) == 1
+    assert "## FACL against PPO and DQN (facl-nav bench)" in text
+    assert "### facl_nav/GoalSeeking-v0" in text
+    assert "](results/bench_compare/curves_steps.png)" in text
+    assert (tmp_path / "results" / "bench_compare" / "curves_steps.png").exists()
+    assert "--out {out}" in bc.COMMAND
