@@ -55,6 +55,20 @@ def _facl_learn(agent: Any, steps: int) -> None:
     agent.learn(total_timesteps=steps)
 
 
+def _facl_describe(env_id: str) -> dict[str, Any]:
+    """FACL's preset parameters for the env's task (so a changed preset makes new runs)."""
+    from dataclasses import asdict
+
+    from facl_nav.agents.facl import preset
+    from facl_nav.registration import ENV_SPECS
+
+    desc: dict[str, Any] = {"action_type": "continuous"}
+    task = ENV_SPECS.get(env_id, (None, None, {}))[2].get("task")
+    if task is not None:
+        desc["params"] = asdict(preset(task))
+    return desc
+
+
 # --- Stable-Baselines3 ------------------------------------------------------------------
 def _sb3_entry(algo: str) -> AgentEntry:
     def action_type(env_id: str) -> str:
@@ -101,7 +115,7 @@ AGENTS: dict[str, AgentEntry] = {
         action_type=lambda env_id: "continuous",
         build=_facl_build,
         learn=_facl_learn,
-        describe=lambda env_id: {"action_type": "continuous"},
+        describe=_facl_describe,
     ),
     **{algo: _sb3_entry(algo) for algo in ("ppo", "dqn", "a2c", "sac")},
 }
