@@ -5,7 +5,7 @@ step budget, then its greedy policy (``deterministic=True``) is evaluated on hel
 episodes, ``env.reset(seed=100000 + k)`` (never a training seed):
 
 * goal seeking (``GoalSeeking-v0``, open field, random start and goal): success rate
-  (goal within 0.3 m before the 600-step limit); target >= 95 % after <= 20,000 steps;
+  (goal within 0.3 m before the 1000-step limit); target >= 95 % after <= 20,000 steps;
 * obstacle avoidance (``ObstacleAvoidance-v0``, a new random cluttered map per episode):
   the fraction of 1,000-step episodes without a collision; target >= 95 %. Plus the two
   named traps, ``tight_corner`` and ``u_dead_end`` (fixed start, 1,000 steps): *escaped*

@@ -8,7 +8,9 @@ import gymnasium as gym
 ENV_SPECS: dict[str, tuple[str, int | None, dict]] = {
     "facl_nav/GoalSeeking-v0": (
         "facl_nav.envs.nav_env:NavEnv",
-        600,
+        # 100 s: the paper's slowest moving actions (150 mm/s, 5 deg/s) cross the 10 m
+        # default field, turn included, within the limit.
+        1000,
         {"task": "goal_seeking"},
     ),
     "facl_nav/ObstacleAvoidance-v0": (

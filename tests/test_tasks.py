@@ -154,3 +154,34 @@ class TestAvoidanceRewardInEnv:
         assert min(obs[0], obs[1]) > min(obs[2], obs[3])
         assert env.step(1)[1] == 1.0
         assert env.step(3)[1] == -1.0
+
+
+def test_terminal_reward_options_are_off_by_default_and_added_when_set():
+    scenario = {
+        "bounds": [0, 0, 10, 10],
+        "obstacles": [],
+        "start": [2.0, 5.0, 0.0],
+        "goal": [2.2, 5],
+    }
+    env = gym.make("facl_nav/GoalSeeking-v0", action_type="discrete", scenario=scenario)
+    env.reset(seed=0)
+    _, r, terminated, _, info = env.step(_index(0.0, 150.0))
+    assert terminated and r == -1.0 and "success" not in info["reward_terms"]
+    env = gym.make(
+        "facl_nav/GoalSeeking-v0", action_type="discrete", scenario=scenario, success_reward=10.0
+    )
+    env.reset(seed=0)
+    _, r, terminated, _, info = env.step(_index(0.0, 150.0))
+    assert r == 9.0 and info["reward_terms"]["success"] == 10.0
+    wall = {"bounds": [0, 0, 10, 10], "obstacles": [], "start": [9.7, 5.0, 0.0], "goal": [1, 1]}
+    env = gym.make(
+        "facl_nav/GoalSeeking-v0", action_type="discrete", scenario=wall, collision_reward=-5.0
+    )
+    env.reset(seed=0)
+    for _ in range(5):
+        _, r, terminated, _, info = env.step(_index(0.0, 350.0))
+        if terminated:
+            break
+    assert terminated and info["collision"] and r == -6.0  # -1 (moving, misaligned) - 5
+    with pytest.raises(ValueError, match="success_reward must be a finite number"):
+        make_task("fused", success_reward=float("nan"))

@@ -28,14 +28,18 @@ In avoidance and fusion the translation follows the frontal-distance law
 The paper's, per behaviour (:mod:`facl_nav.envs.tasks`); ``info["reward_terms"]`` has the
 parts (``goal``, ``avoidance``); the fusion's reward is 0.7 avoidance + 0.3 goal.
 
-``avoidance_horizon`` (m, default None = the paper's rule) is an option outside the paper:
+Two more options lie outside the paper (defaults 0: the paper's rewards, which give no
+reward for arriving and no penalty for crashing): ``success_reward`` is added on the step that
+reaches the goal and ``collision_reward`` on the step that collides (``info["reward_terms"]``
+then has ``success`` / ``collision`` entries).
+``avoidance_horizon`` (m, default None = the paper's rule) is also outside the paper:
 the avoidance reward then treats both sides as clear beyond that distance, so in open space
 every rotation scores -1 and only the goal term distinguishes actions.
 
 ## Episode end
 Terminated on a collision (touching a wall or obstacle) or, for goal seeking and fusion, on
 reaching the goal (within ``goal_radius``, ``is_success=True``). Truncated by the registered
-time limit (600 steps for goal seeking, 1000 for the others). For avoidance ``is_success``
+time limit (1000 steps, 100 s, for every behaviour). For avoidance ``is_success``
 means "no collision so far".
 
 ## Scenarios
@@ -98,6 +102,8 @@ class NavEnv(gym.Env):
         include_raw_sonar: bool = False,
         goal_radius: float = GOAL_RADIUS,
         avoidance_horizon: float | None = None,
+        success_reward: float = 0.0,
+        collision_reward: float = 0.0,
         rays_per_beam: int = SONAR_RAYS_PER_BEAM,
         sonar_noise_std: float = 0.0,
         sonar_dropout: float = 0.0,
@@ -114,6 +120,8 @@ class NavEnv(gym.Env):
             include_raw_sonar=include_raw_sonar,
             goal_radius=goal_radius,
             avoidance_horizon=avoidance_horizon,
+            success_reward=success_reward,
+            collision_reward=collision_reward,
         )
         self.observation_space = self.task.observation_space
         self.action_space = self.task.action_space

@@ -15,6 +15,10 @@ obstacle avoidance (4.2), from the sonar groups of the state the action was chos
   +1 if min(right groups) < min(left groups) and Vrot > 0 (turning left, away),
   +1 if min(right groups) > min(left groups) and Vrot < 0, -1 otherwise.
 fusion (4.3): 0.7 * avoidance + 0.3 * goal seeking.
+
+Options outside the paper, all off by default: ``success_reward`` and ``collision_reward``
+(added on the arriving and the colliding step), ``avoidance_horizon`` (see
+:func:`avoidance_reward`).
 """
 
 from __future__ import annotations
@@ -171,6 +175,8 @@ class Task:
         goal_radius: float = GOAL_RADIUS,
         close_radius: float | None = None,
         avoidance_horizon: float | None = None,
+        success_reward: float = 0.0,
+        collision_reward: float = 0.0,
     ) -> None:
         if action_type not in ACTION_TYPES:
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
@@ -180,6 +186,15 @@ class Task:
             raise ValueError(f"avoidance_horizon must be > 0 m or None, got {avoidance_horizon}")
         #: Distance (m) beyond which the avoidance reward ignores obstacles (None: paper).
         self.avoidance_horizon = avoidance_horizon
+        for name, value in (
+            ("success_reward", success_reward),
+            ("collision_reward", collision_reward),
+        ):
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value}")
+        #: Added on the step that reaches the goal / collides (0 in the paper).
+        self.success_reward = float(success_reward)
+        self.collision_reward = float(collision_reward)
         self.action_type = action_type
         self.include_raw_sonar = bool(include_raw_sonar)
         self.goal_radius = float(goal_radius)
@@ -324,6 +339,12 @@ class Task:
         terms = self._reward_terms(theta, theta_dot, rho, command)
         reward = self._combine(terms)
         reached = self.uses_goal and rho < self.goal_radius and not reading.collision
+        if reached and self.success_reward:
+            terms["success"] = self.success_reward
+            reward += self.success_reward
+        if reading.collision and self.collision_reward:
+            terms["collision"] = self.collision_reward
+            reward += self.collision_reward
         success = reached if self.uses_goal else not reading.collision
         terminated = bool(reading.collision or reached)
         self._theta = theta
