@@ -190,6 +190,7 @@ def test_fuzz_corrupted_body_is_rejected_and_next_packet_survives(
         pkt[i] ^= 0x01 if flip != 0x01 else 0x02
     dec = Decoder()
     out = dec.feed(bytes(pkt) + encode_packet(nxt))
-    assert bytes(pkt[3:-2]) not in out
+    # The corrupted body never comes out (unless the next packet happens to carry it).
+    assert out.count(bytes(pkt[3:-2])) == (1 if bytes(pkt[3:-2]) == nxt else 0)
     assert out[-1] == nxt
     assert dec.bad_checksums >= 1

@@ -201,7 +201,7 @@ class NavEnv(gym.Env):
         obs = self.task.reset(self._reading, self.goal)
         self.path = [(scenario.start[0], scenario.start[1])]
         self._command = Command(0.0, 0.0)
-        info = self._info(self._reading, self._command, False, {})
+        info = self.task.info(self._reading, self._command, False, {})
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -215,25 +215,10 @@ class NavEnv(gym.Env):
         result = self.task.step(reading, command)
         self._reading, self._command = reading, command
         self.path.append((reading.pose[0], reading.pose[1]))
-        info = self._info(reading, command, result.is_success, result.reward_terms)
+        info = self.task.info(reading, command, result.is_success, result.reward_terms)
         if self.render_mode == "human":
             self.render()
         return result.observation, result.reward, result.terminated, False, info
-
-    def _info(
-        self, reading: Reading, command: Command, success: bool, terms: dict[str, float]
-    ) -> dict[str, Any]:
-        return {
-            "pose": reading.pose,
-            "sonar": reading.sonar,
-            "command": (command.rot_deg_s, command.trans_mm_s),
-            "collision": reading.collision,
-            "is_success": success if self.task.uses_goal else not reading.collision,
-            "distance_to_goal": (
-                self.task.distance_to_goal(reading) if self.goal is not None else float("nan")
-            ),
-            "reward_terms": terms,
-        }
 
     # --- rendering --------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

@@ -203,6 +203,7 @@ class Task:
         self.observation_space = self._observation_space()
         self.action_space = self._action_space()
         self._goal = (0.0, 0.0)
+        self._has_goal = False
         self._theta = 0.0
         self._groups = [SONAR_MAX_RANGE] * 4
         self._obs_low = self.observation_space.low.astype(np.float64).tolist()
@@ -321,11 +322,26 @@ class Task:
     # --- transitions -----------------------------------------------------------------
     def reset(self, reading: Reading, goal: np.ndarray | None) -> np.ndarray:
         """Start an episode at this reading with this goal (m); returns the observation."""
+        self._has_goal = goal is not None
         self._goal = (0.0, 0.0) if goal is None else (float(goal[0]), float(goal[1]))
         self._theta, rho = goal_polar(reading.pose, self._goal)
         sonar = reading.sonar.tolist()
         self._groups = sonar_groups(sonar)
         return self._observation(sonar, self._theta, rho)
+
+    def info(
+        self, reading: Reading, command: Command, success: bool, terms: dict[str, float]
+    ) -> dict[str, Any]:
+        """The ``info`` dict every body's env returns at reset and at each step."""
+        return {
+            "pose": reading.pose,
+            "sonar": reading.sonar,
+            "command": (command.rot_deg_s, command.trans_mm_s),
+            "collision": reading.collision,
+            "is_success": success if self.uses_goal else not reading.collision,
+            "distance_to_goal": self.distance_to_goal(reading) if self._has_goal else math.nan,
+            "reward_terms": terms,
+        }
 
     def distance_to_goal(self, reading: Reading) -> float:
         """Distance (m) from the robot to the goal."""

@@ -140,21 +140,6 @@ class P2OSEnv(gym.Env):
             collision=bool(state.collision),
         )
 
-    def _info(
-        self, reading: Reading, command: Command, success: bool, terms: dict[str, float]
-    ) -> dict[str, Any]:
-        return {
-            "pose": reading.pose,
-            "sonar": reading.sonar,
-            "command": (command.rot_deg_s, command.trans_mm_s),
-            "collision": reading.collision,
-            "is_success": success if self.task.uses_goal else not reading.collision,
-            "distance_to_goal": (
-                self.task.distance_to_goal(reading) if self.goal is not None else float("nan")
-            ),
-            "reward_terms": terms,
-        }
-
     def _next_state(self) -> LinkState:
         """The first SIP after the command that is at least half a cycle newer than the last."""
         assert self._state is not None
@@ -189,7 +174,7 @@ class P2OSEnv(gym.Env):
             self.goal = None if goal is None else np.array(goal, dtype=np.float64)
             reading = self._reading(self._state)
             obs = self.task.reset(reading, self.goal)
-            return obs, self._info(reading, Command(0.0, 0.0), False, {})
+            return obs, self.task.info(reading, Command(0.0, 0.0), False, {})
         except BaseException:
             self.close()
             raise
@@ -206,7 +191,7 @@ class P2OSEnv(gym.Env):
             result = self.task.step(reading, command)
             if result.terminated:
                 self.link.halt()
-            info = self._info(reading, command, result.is_success, result.reward_terms)
+            info = self.task.info(reading, command, result.is_success, result.reward_terms)
             return result.observation, result.reward, result.terminated, False, info
         except BaseException:
             self.close()
