@@ -294,8 +294,10 @@ def _random_shape(rng: np.random.Generator, concave: bool) -> np.ndarray:
     elif u[0] < 0.6:
         pts = _rect(0, 0, 0.3 + 1.1 * u[1], 0.3 + 1.1 * u[2])
     else:
+        # Vertices about 120 degrees apart (+-23 degrees): no sliver triangles.
         r = 0.4 + 0.5 * u[1]
-        angles = sorted(rng.uniform(0, 2 * math.pi, size=3).tolist())
+        jitter = rng.uniform(-0.4, 0.4, size=3).tolist()
+        angles = [2 * math.pi * k / 3 + jitter[k] for k in range(3)]
         pts = [[r * math.cos(t), r * math.sin(t)] for t in angles]
     mx = sum(p[0] for p in pts) / len(pts)
     my = sum(p[1] for p in pts) / len(pts)
