@@ -6,9 +6,11 @@ Two steps (the first is the long one)::
     python benchmarks/bench_compare.py record --out bench_out/compare   # RESULTS.md section
 
 ``run`` executes :data:`COMMAND` (resumable: run it again after an interruption).
-``record`` copies the PNG plots to ``benchmarks/results/bench_compare/`` and writes the
+``record`` draws the PNG plots into ``benchmarks/results/bench_compare/`` and writes the
 section between the ``bench_compare`` markers at the end of ``benchmarks/RESULTS.md``
-(appending it the first time), from ``summary.json``: whatever the numbers are.
+(appending it the first time), from ``summary.json``: whatever the numbers are, followed by
+the hand-written reading in ``benchmarks/bench_compare_notes.md`` (update it when the
+numbers change).
 """
 
 from __future__ import annotations
@@ -16,15 +18,16 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
-import shutil
 import sys
 from pathlib import Path
 
+from facl_nav.bench.plots import write_plots
 from facl_nav.bench.report import render_markdown
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "RESULTS.md"
 PLOTS_DIR = HERE / "results" / "bench_compare"
+NOTES = HERE / "bench_compare_notes.md"
 START = "<!-- bench_compare:start (written by benchmarks/bench_compare.py record) -->"
 END = "<!-- bench_compare:end -->"
 
@@ -46,6 +49,15 @@ in the repository.
 """
 
 
+def _shrink_png(path: Path) -> None:
+    """Re-save a plot with a 256-colour palette (a third of the size, same look)."""
+    from PIL import Image
+
+    with Image.open(path) as img:
+        small = img.convert("RGB").quantize(colors=256)
+    small.save(path, optimize=True)
+
+
 def run(out: str) -> int:
     """Execute the recorded command."""
     from facl_nav.cli import main
@@ -59,10 +71,9 @@ def record(out: str) -> None:
     src = Path(out)
     summary = json.loads((src / "summary.json").read_text(encoding="utf-8"))
     PLOTS_DIR.mkdir(parents=True, exist_ok=True)
-    plots = []
-    for name in summary.get("plots", []):
-        shutil.copyfile(src / name, PLOTS_DIR / name)
-        plots.append(PLOTS_DIR / name)
+    plots = write_plots(summary, PLOTS_DIR)  # drawn anew from the summary's numbers
+    for path in plots:
+        _shrink_png(path)
     body = render_markdown(
         summary,
         plots,
@@ -71,9 +82,10 @@ def record(out: str) -> None:
         image_dir="results/bench_compare/",
     )
     body = body.replace("## FACL against PPO and DQN (facl-nav bench)\n\n", "", 1)
-    section = "\n".join(
-        [START, "## FACL against PPO and DQN (facl-nav bench)", "", INTRO, body.strip(), END]
-    )
+    parts = [START, "## FACL against PPO and DQN (facl-nav bench)", "", INTRO]
+    if NOTES.exists():  # hand-written reading of this recording's numbers
+        parts += [NOTES.read_text(encoding="utf-8").strip(), ""]
+    section = "\n".join([*parts, body.strip(), END])
     text = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else "# Recorded results\n"
     if START in text and END in text:
         head, rest = text.split(START, 1)

@@ -101,12 +101,15 @@ def test_bench_compare_record_writes_only_its_section(
     results.write_text("# Recorded results\n\n## Someone else's section\n\nkept\n")
     monkeypatch.setattr(bc, "RESULTS", results)
     monkeypatch.setattr(bc, "PLOTS_DIR", tmp_path / "results" / "bench_compare")
+    (tmp_path / "notes.md").write_text("Hand-written reading.\n")
+    monkeypatch.setattr(bc, "NOTES", tmp_path / "notes.md")
     bc.record(str(out))
     bc.record(str(out))  # idempotent: the section is replaced, not appended twice
     text = results.read_text()
     assert text.startswith("# Recorded results\n\n## Someone else's section\n\nkept\n")
     assert text.count(bc.START) == 1 and text.count(bc.END) == 1
     assert "## FACL against PPO and DQN (facl-nav bench)" in text
+    assert text.count("Hand-written reading.") == 1
     assert "### facl_nav/GoalSeeking-v0" in text
     assert "](results/bench_compare/curves_steps.png)" in text
     assert (tmp_path / "results" / "bench_compare" / "curves_steps.png").exists()

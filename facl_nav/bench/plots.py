@@ -2,7 +2,8 @@
 
 * ``curves_steps.png``: IQM across seeds with its 95 % interval band against env steps,
   one column per env, one row per metric of :data:`~facl_nav.bench.report.CURVE_METRICS`.
-* ``curves_walltime.png``: the same against training wall time (s, median over seeds).
+* ``curves_walltime.png``: the same against training wall time (s, median over seeds), on
+  a symmetric log axis (linear below 1 s).
 * ``final.png``: the final IQM and interval of each agent, per env and metric.
 * ``poi.png``: the probability that the reference agent improves on each baseline.
 """
@@ -58,15 +59,22 @@ def plot_curves(summary: dict[str, Any], x_key: str, path: Path) -> Path:
     for j, env_id in enumerate(envs):
         for i, metric in enumerate(metrics):
             ax = axes[i][j]
+            drawn = 0
             for agent, curve in summary["curves"][env_id].items():
-                if not curve:
+                if not curve or all(v is None for v in curve[metric]["iqm"]):
                     continue
+                drawn += 1
                 x = curve[x_key]
                 y = [_nan(v) for v in curve[metric]["iqm"]]
                 lo = [_nan(v) for v in curve[metric]["low"]]
                 hi = [_nan(v) for v in curve[metric]["high"]]
                 (line,) = ax.plot(x, y, label=agent, lw=1.5)
                 ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+            if not drawn:
+                ax.text(0.5, 0.5, "not defined", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=8, color="grey")  # fmt: skip
+            if x_key == "wall_time_s":
+                ax.set_xscale("symlog", linthresh=1.0)  # FACL and SB3 differ 10-100x
             if metric in _RATE_METRICS:
                 ax.set_ylim(-0.05, 1.05)
             if i == 0:
@@ -74,7 +82,8 @@ def plot_curves(summary: dict[str, Any], x_key: str, path: Path) -> Path:
             if j == 0:
                 ax.set_ylabel(LABELS[metric], fontsize=8)
             if i == len(metrics) - 1:
-                ax.set_xlabel("env steps" if x_key == "env_steps" else "wall time (s)", fontsize=8)
+                label = "env steps" if x_key == "env_steps" else "training wall time (s)"
+                ax.set_xlabel(label, fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
     handles, labels = axes[0][0].get_legend_handles_labels()
