@@ -98,8 +98,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="A[,A...]",
         help="agents, comma-separated; allowed: "
         + ", ".join(AGENTS)
-        + " (default facl,ppo,dqn; the first is the reference of the "
-        "probability of improvement)",
+        + " (default facl,ppo,dqn). The probability of improvement compares facl (or, "
+        "if it is not listed, the first agent) with each other agent",
     )
     p.add_argument(
         "--seeds", type=positive_int, default=5, help="number of training seeds (default 5)"

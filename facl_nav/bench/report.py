@@ -245,7 +245,8 @@ def render_markdown(
     cfg = summary.get("config", {})
     if cfg:
         lines += ["| setting | value |", "|---|---|"]
-        lines += [f"| {k} | {v} |" for k, v in cfg.items()]
+        shown = {k: ("env default" if k == "scenario" and v is None else v) for k, v in cfg.items()}
+        lines += [f"| {k} | {v} |" for k, v in shown.items()]
         lines.append("")
     hw = summary.get("hardware") or {}
     lines.append(
