@@ -17,10 +17,16 @@ episodes, ``env.reset(seed=100000 + k)`` (never a training seed):
 Reported per behaviour: median over seeds with the quartiles and the range. Raw
 per-seed results go to ``--out`` (JSON).
 
+``--env-kwargs`` (JSON) passes env options to the *training* env only (e.g. the documented
+``success_reward``, ``collision_reward``, ``avoidance_horizon``): the held-out evaluation
+always runs on the env's defaults, the paper's rewards and terminations. ``--params`` and
+``--fis`` override FACL parameters and peaks.
+
 Usage::
 
     python benchmarks/learn_facl.py --seeds 10 --workers 2 \
-        [--goal-steps 20000] [--avoid-steps 50000] [--fused-steps 100000] [--episodes 100]
+        [--goal-steps 20000] [--avoid-steps 50000] [--fused-steps 100000] [--episodes 100] \
+        [--only goal|avoid|fused] [--params JSON] [--env-kwargs JSON] [--fis JSON]
 """
 
 from __future__ import annotations
@@ -60,10 +66,15 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
 
     env_id, seed, steps, episodes = job["env"], job["seed"], job["steps"], job["episodes"]
     t0 = time.perf_counter()
-    agent = FACL(gym.make(env_id), seed=seed, **job.get("params", {}))
+    env_kwargs = job.get("env_kwargs", {})
+    agent = FACL(
+        gym.make(env_id, **env_kwargs), seed=seed, fis=job.get("fis"), **job.get("params", {})
+    )
     agent.learn(steps)
     train_s = time.perf_counter() - t0
     seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
+    # Held-out evaluation always on the env's defaults (the paper's rewards): the env
+    # options only change the training reward, never what counts as success.
     metrics, _ = evaluate_agent(agent, gym.make(env_id), seeds)
     out = {"env": env_id, "seed": seed, "steps": steps, "train_s": train_s, **metrics}
     if env_id == AVOID:
@@ -94,6 +105,15 @@ def main() -> None:
     parser.add_argument(
         "--params", type=json.loads, default=None, help="JSON FACL overrides for every run"
     )
+    parser.add_argument(
+        "--env-kwargs",
+        type=json.loads,
+        default=None,
+        help="JSON env options for training only (e.g. success_reward); evaluation: defaults",
+    )
+    parser.add_argument(
+        "--fis", type=json.loads, default=None, help="JSON peak overrides for make_fis"
+    )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/learn_facl.json"))
     args = parser.parse_args()
 
@@ -102,7 +122,7 @@ def main() -> None:
     names = [args.only] if args.only else list(budgets)
     jobs = [
         {"env": budgets[n][0], "seed": s, "steps": budgets[n][1], "episodes": args.episodes,
-         "params": args.params or {}}
+         "params": args.params or {}, "env_kwargs": args.env_kwargs or {}, "fis": args.fis}
         for n in names for s in range(args.seeds)
     ]  # fmt: skip
     t0 = time.perf_counter()

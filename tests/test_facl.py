@@ -341,3 +341,26 @@ def test_learn_callback_can_stop_and_progress_bar_runs(capsys) -> None:
 
     agent = FACL(gym.make(GOAL), seed=0).learn(1000, callback=cb, progress_bar=True)
     assert len(seen) == 50 and agent.num_timesteps == 50
+
+
+def _goal_success(agent: FACL, episodes: int) -> float:
+    """Greedy success rate on held-out goal-seeking episodes (reset seeds 100000 + k)."""
+    env = gym.make(GOAL)
+    wins = 0
+    for k in range(episodes):
+        obs, _ = env.reset(seed=100_000 + k)
+        for _ in range(1000):
+            obs, _, terminated, truncated, info = env.step(agent.predict(obs, True)[0])
+            if terminated or truncated:
+                break
+        wins += bool(info["is_success"])
+    return wins / episodes
+
+
+def test_goal_seeking_learns_with_the_defaults() -> None:
+    # The defaults (slow critic rates, rho_b peaks around the goal radius) learn goal
+    # seeking in 20,000 steps; the earlier ones (beta from 0.05 up to 0.5, rho_b at 0.5 /
+    # 3 m) let rules lock into standing still or creeping short of the goal (RESULTS.md).
+    agent = FACL(gym.make(GOAL), seed=0)
+    agent.learn(20_000)
+    assert _goal_success(agent, 10) >= 0.9

@@ -63,9 +63,9 @@ def test_rule_counts_follow_the_paper() -> None:
 
 
 def test_only_the_expected_rules_fire_worked_by_hand() -> None:
-    fis = make_fis("goal_seeking")  # theta: right/ahead/left at -1/0/1 deg; rho 0.5/3 m
-    # theta = 0.5 deg: ahead 0.5, left 0.5; rho = 1.125 m: near 0.75, far 0.25
-    rules, phi = fis.active([math.radians(0.5), 1.125])
+    fis = make_fis("goal_seeking")  # theta: right/ahead/left at -1/0/1 deg; rho 0.2/0.4 m
+    # theta = 0.5 deg: ahead 0.5, left 0.5; rho = 0.25 m: near 0.75, far 0.25
+    rules, phi = fis.active([math.radians(0.5), 0.25])
     got = dict(zip(rules.tolist(), phi.tolist()))
     # rule index = 2 * theta_set + rho_set
     expected = {2: 0.375, 3: 0.125, 4: 0.375, 5: 0.125}
@@ -74,7 +74,7 @@ def test_only_the_expected_rules_fire_worked_by_hand() -> None:
         assert got[r] == pytest.approx(p, abs=1e-12)
     assert fis.rule_label(5) == "theta_rb is left AND rho_b is far"
     # on a peak of both inputs exactly one rule fires, with truth value 1
-    rules, phi = fis.active([0.0, 0.5])
+    rules, phi = fis.active([0.0, 0.2])
     assert rules.tolist() == [2] and phi.tolist() == [1.0]
     # clipped beyond the ranges: goal far behind on the left, far away
     rules, phi = fis.active([3.0, 25.0])

@@ -84,6 +84,7 @@ class FACLParams:
         theta: weight of the directed exploration (24) [theta].
         beta0: initial (and, without Delta-Bar-Delta, constant) critic rate [beta].
         beta_min, beta_max: bounds of the critic rates (not in the paper).
+            Slow by default (0.01, at most 0.05): the comment on the defaults says why.
         dbd_kappa: additive increase of a rate (13) [k].
         dbd_decrease: relative decrease of a rate (13) [psi].
         dbd_average: weight of the past in the average deltabar (13) [psi].
@@ -100,9 +101,20 @@ class FACLParams:
     rho: float = 0.5
     s_p: float = 0.1
     theta: float = 50.0
-    beta0: float = 0.05
+    # The critic rates are slow (the paper gives no numbers). Early on, the directed
+    # exploration (24) tries every action of a rule a few times, most of them punished, so
+    # a fast critic's values go well below 0. While they relax back, every step earns a TD
+    # error of at least -(1 - gamma) V > 0 whatever the action, and a trace re-fed on every
+    # step grows to 1 / (1 - gamma lambda') = 5.3: the action elected in that phase takes
+    # a lead the random exploration (21)-(23) cannot bridge. Measured (goal seeking, seed
+    # 0): standing still, reward 0, reached quality 37 in 60 steps while the rewarded
+    # rotations stood at 3, and that rule never turned again. With a slow critic the TD
+    # error stays close to the reward in that phase, so the actor ranks actions by it.
+    # (Goal seeking, 10 seeds x 20,000 steps: beta in [0.001, 0.5] from 0.05, median
+    # 90 %, worst seed 0 %; in [0.001, 0.05] from 0.01, median 100 %, worst 77 %.)
+    beta0: float = 0.01
     beta_min: float = 1e-3
-    beta_max: float = 0.5
+    beta_max: float = 0.05
     dbd_kappa: float = 0.005
     dbd_decrease: float = 0.2
     dbd_average: float = 0.7

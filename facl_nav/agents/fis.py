@@ -271,7 +271,16 @@ _DEG = math.pi / 180.0
 #:   frontal law never stops the robot, so the fused goal term pays only alignment within
 #:   1 deg; a wide "ahead" set gives the critic a value that grows as the robot turns
 #:   towards the goal, the only signal that rewards turning before the 1 deg band.
-#: * ``rho_b`` (goal distance, m): near / far at 0.5 and 3 m (the goal radius is 0.3 m).
+#: * ``rho_b`` (goal distance, m). Goal seeking: near / far at 0.2 and 0.4 m, around the
+#:   goal radius (0.3 m), which is also where the reward switches from "far" to "close".
+#:   Outside that radius the paper's reward does not depend on the distance, so rules that
+#:   split the field by distance only split the data; worse, rules that know "near the
+#:   goal" learn the paper's reward optimum there, which is not to arrive: creeping aligned
+#:   earns +1 a step while the terminal goal is worth 0. (Measured, 10 seeds x 20,000
+#:   steps, critic rates of 0.05-0.5: with peaks at 0.5 / 3 m or 0.3 / 0.8 m, 4-5 seeds
+#:   slow down short of the goal, near rules electing no translation or a drift out of
+#:   the 1-degree band, and never arrive; with 0.2 / 0.4 m, whose near rules fire only in
+#:   the last 0.1 m, one seed.) Fusion: near / far at 0.5 and 3 m.
 #: * avoidance side groups ``min_d90_d50``, ``min_g90_g50`` (m): near / medium / far at
 #:   0.35, 0.8 and 1.6 m. A side sonar reads about 0.11 m at contact; at 0.35 m/s and
 #:   20 deg/s the turning radius is 1 m, so reactions start near 1.6 m.
@@ -284,7 +293,7 @@ _DEG = math.pi / 180.0
 BREAKPOINTS: dict[str, dict[str, tuple[float, ...]]] = {
     "goal_seeking": {
         "theta_rb": (-1 * _DEG, 0.0, 1 * _DEG),
-        "rho_b": (0.5, 3.0),
+        "rho_b": (0.2, 0.4),
     },
     "obstacle_avoidance": {
         "min_d90_d50": (0.35, 0.8, 1.6),
