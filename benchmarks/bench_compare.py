@@ -30,6 +30,7 @@ PLOTS_DIR = HERE / "results" / "bench_compare"
 NOTES = HERE / "bench_compare_notes.md"
 START = "<!-- bench_compare:start (written by benchmarks/bench_compare.py record) -->"
 END = "<!-- bench_compare:end -->"
+HEADING = "## FACL against PPO and DQN (facl-nav bench)"
 
 #: The recorded comparison; ``{out}`` is replaced by ``--out``.
 COMMAND = (
@@ -82,19 +83,31 @@ def record(out: str) -> None:
         image_dir="results/bench_compare/",
     )
     body = body.replace("## FACL against PPO and DQN (facl-nav bench)\n\n", "", 1)
-    parts = [START, "## FACL against PPO and DQN (facl-nav bench)", "", INTRO]
+    parts = [START, HEADING, "", INTRO]
     if NOTES.exists():  # hand-written reading of this recording's numbers
         parts += [NOTES.read_text(encoding="utf-8").strip(), ""]
     section = "\n".join([*parts, body.strip(), END])
     text = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else "# Recorded results\n"
-    if START in text and END in text:
-        head, rest = text.split(START, 1)
-        _, tail = rest.split(END, 1)
-        text = head + section + tail
-    else:
-        text = text.rstrip("\n") + "\n\n" + section + "\n"
-    RESULTS.write_text(text, encoding="utf-8")
+    RESULTS.write_text(replace_section(text, section), encoding="utf-8")
     print(f"wrote the bench_compare section of {RESULTS} and {len(plots)} plot(s)")
+
+
+def replace_section(text: str, section: str) -> str:
+    """``text`` with its bench_compare section replaced by ``section`` (appended if absent).
+
+    The section starts at the start marker or, if an edit elsewhere lost that line, at its
+    heading; it ends at the end marker. Every earlier copy is removed.
+    """
+    while END in text:
+        end = text.index(END) + len(END)
+        start = text.rfind(START, 0, end)
+        if start < 0:
+            start = text.rfind(HEADING, 0, end)
+        if start < 0:
+            break
+        before, after = text[:start].rstrip("\n"), text[end:].lstrip("\n")
+        text = before + ("\n\n" + after if after else "\n")
+    return text.rstrip("\n") + "\n\n" + section + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:

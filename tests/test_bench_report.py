@@ -114,3 +114,17 @@ def test_bench_compare_record_writes_only_its_section(
     assert "](results/bench_compare/curves_steps.png)" in text
     assert (tmp_path / "results" / "bench_compare" / "curves_steps.png").exists()
     assert "--out {out}" in bc.COMMAND
+
+
+def test_bench_compare_section_replacement() -> None:
+    bc = _load_bench_compare()
+    new = f"{bc.START}\n{bc.HEADING}\n\nnew\n{bc.END}"
+    other = "# Recorded results\n\n## Other\n\nkept\n"
+    assert bc.replace_section(other, new) == other + "\n" + new + "\n"
+    old = f"{bc.START}\n{bc.HEADING}\n\nold\n{bc.END}"
+    # An old copy in the middle is removed and the section goes to the end.
+    text = f"# R\n\n{old}\n\n## Later\n\ntext\n"
+    assert bc.replace_section(text, new) == f"# R\n\n## Later\n\ntext\n\n{new}\n"
+    # A copy whose start marker an edit elsewhere removed is found by its heading.
+    lost = f"# R\n\n{bc.HEADING}\n\nold\n{bc.END}\n\n{old}\n"
+    assert bc.replace_section(lost, new) == f"# R\n\n{new}\n"
