@@ -3,7 +3,7 @@
 #   make test    - install everything the tests need, then run the test suite
 PYTHON ?= python3
 OUT ?= runs/fused
-STEPS ?= 60000
+STEPS ?= 100000
 SEED ?= 0
 
 .PHONY: install install-dev train test lint

@@ -46,6 +46,22 @@ class TestGoalRewardFunction:
         assert goal_reward(0.5, 0.0, 0.0, close=True) == -1.0
 
 
+def test_rotation_goal_reward_ignores_the_translation():
+    from facl_nav.envs.tasks import rotation_goal_reward
+
+    assert rotation_goal_reward(0.5, -0.2, close=False) == 1.0  # turning towards, moving
+    assert rotation_goal_reward(0.5, 0.2, close=False) == -1.0
+    assert rotation_goal_reward(0.5 * D1, 0.0, close=False) == 1.0
+    assert rotation_goal_reward(0.5 * D1, 0.0, close=True) == -1.0
+    task = make_task("fused", goal_reward_mode="rotation")
+    far = Reading(np.full(8, 5.0), np.array([0.0, 0.0, 0.0]), False)
+    task.reset(far, np.array([0.0, 5.0]))  # goal on the left
+    turned = Reading(np.full(8, 5.0), np.array([0.0, 0.0, 0.1]), False)
+    assert task.step(turned, Command(10.0, 350.0)).reward_terms["goal"] == 1.0
+    with pytest.raises(ValueError, match="goal_reward_mode must be one of"):
+        make_task("fused", goal_reward_mode="shaped")
+
+
 class TestAvoidanceRewardFunction:
     def test_right_nearer_turn_left(self):
         g = [0.5, 2.0, 3.0, 3.0]  # right groups first

@@ -32,6 +32,8 @@ Two more options lie outside the paper (defaults 0: the paper's rewards, which g
 reward for arriving and no penalty for crashing): ``success_reward`` is added on the step that
 reaches the goal and ``collision_reward`` on the step that collides (``info["reward_terms"]``
 then has ``success`` / ``collision`` entries).
+``goal_reward_mode="rotation"`` (default ``"paper"``) drops the goal reward's conditions on
+the translation: +1 turning towards the goal, +1 aligned within 1 degree, -1 otherwise.
 ``avoidance_horizon`` (m, default None = the paper's rule) is also outside the paper:
 the avoidance reward then treats both sides as clear beyond that distance, so in open space
 every rotation scores -1 and only the goal term distinguishes actions.
@@ -104,6 +106,7 @@ class NavEnv(gym.Env):
         avoidance_horizon: float | None = None,
         success_reward: float = 0.0,
         collision_reward: float = 0.0,
+        goal_reward_mode: str = "paper",
         rays_per_beam: int = SONAR_RAYS_PER_BEAM,
         sonar_noise_std: float = 0.0,
         sonar_dropout: float = 0.0,
@@ -122,6 +125,7 @@ class NavEnv(gym.Env):
             avoidance_horizon=avoidance_horizon,
             success_reward=success_reward,
             collision_reward=collision_reward,
+            goal_reward_mode=goal_reward_mode,
         )
         self.observation_space = self.task.observation_space
         self.action_space = self.task.action_space

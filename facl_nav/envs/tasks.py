@@ -18,7 +18,10 @@ fusion (4.3): 0.7 * avoidance + 0.3 * goal seeking.
 
 Options outside the paper, all off by default: ``success_reward`` and ``collision_reward``
 (added on the arriving and the colliding step), ``avoidance_horizon`` (see
-:func:`avoidance_reward`).
+:func:`avoidance_reward`) and ``goal_reward_mode="rotation"`` (see
+:func:`rotation_goal_reward`: in the fusion the frontal law, not the agent, sets the
+translation, so the paper's "Vit = 0" case never occurs and the goal term pays only the
+1 degree alignment band).
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ FUSION_WEIGHTS = (0.7, 0.3)
 MAX_GOAL_DISTANCE = float(np.hypot(MAX_MAP_SIDE, MAX_MAP_SIDE))
 
 TASK_NAMES = ("goal_seeking", "obstacle_avoidance", "fused")
+GOAL_REWARD_MODES = ("paper", "rotation")
 ACTION_TYPES = ("continuous", "discrete")
 
 
@@ -138,6 +142,20 @@ def goal_reward(theta: float, theta_dot: float, trans_mm_s: float, close: bool) 
     return -1.0
 
 
+def rotation_goal_reward(theta: float, theta_dot: float, close: bool) -> float:
+    """The goal reinforcement with the translation conditions dropped (not in the paper).
+
+    For behaviours whose translation is set by the frontal law rather than chosen by the
+    agent: +1 when turning towards the goal (theta * theta_dot < 0), +1 when aligned within
+    1 degree (far from the goal only), -1 otherwise.
+    """
+    if theta * theta_dot < -RATE_ZERO_TOLERANCE:
+        return 1.0
+    if not close and abs(theta) < ALIGN_TOLERANCE:
+        return 1.0
+    return -1.0
+
+
 def avoidance_reward(
     groups: list[float] | np.ndarray, rot_deg_s: float, horizon: float | None = None
 ) -> float:
@@ -177,6 +195,7 @@ class Task:
         avoidance_horizon: float | None = None,
         success_reward: float = 0.0,
         collision_reward: float = 0.0,
+        goal_reward_mode: str = "paper",
     ) -> None:
         if action_type not in ACTION_TYPES:
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
@@ -192,6 +211,12 @@ class Task:
         ):
             if not math.isfinite(value):
                 raise ValueError(f"{name} must be a finite number, got {value}")
+        if goal_reward_mode not in GOAL_REWARD_MODES:
+            raise ValueError(
+                f"goal_reward_mode must be one of {GOAL_REWARD_MODES}, got {goal_reward_mode!r}"
+            )
+        #: "paper" (section 4.1) or "rotation" (:func:`rotation_goal_reward`).
+        self.goal_reward_mode = goal_reward_mode
         #: Added on the step that reaches the goal / collides (0 in the paper).
         self.success_reward = float(success_reward)
         self.collision_reward = float(collision_reward)
@@ -379,7 +404,10 @@ class Task:
             )
         if self.uses_goal:
             close = rho < self.close_radius
-            terms["goal"] = goal_reward(theta, theta_dot, command.trans_mm_s, close)
+            if self.goal_reward_mode == "rotation":
+                terms["goal"] = rotation_goal_reward(theta, theta_dot, close)
+            else:
+                terms["goal"] = goal_reward(theta, theta_dot, command.trans_mm_s, close)
         return terms
 
     def _combine(self, terms: dict[str, float]) -> float:
