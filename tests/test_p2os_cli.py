@@ -66,26 +66,21 @@ def test_p2os_sim_serves_tcp_and_pty(transport: list[str]) -> None:
         stop_sim(proc)
 
 
-def hand_set_goal_seeker(path: Path) -> Path:
-    """A goal-seeking FACL model whose rules elect by hand: turn to the goal, then drive.
+@pytest.fixture(scope="module")
+def trained_goal_seeker(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A goal-seeking FACL model trained in simulation with the paper's preset.
 
-    The end-to-end test needs a policy that reaches the goal; FACL as trained within a test's
-    budget did not yet (measured: 0/10 evaluation episodes after 150k steps), so the rule
-    conclusions are set by hand. The model is a real FACL model file, loaded by ``run``.
+    20,000 steps (about 1 s); seed 0 reaches the goal in at least 9 of 10 held-out
+    simulated episodes (tests/test_facl.py), and here it must do so on the emulator.
     """
-    agent = FACL(gym.make("facl_nav/GoalSeeking-v0"), seed=0)
-    # Action index = 3 * i_rot + i_trans over rotations (-20..20) and translations (0..350).
-    best = {0: 0, 1: 11, 2: 18}  # theta_Rb negative: -20 deg/s; near zero: 350 mm/s; positive
-    agent.arrays.q[:] = 0.0
-    for rule in range(agent.n_rules):
-        agent.arrays.q[rule, best[agent.fis.rule_sets(rule)[0]]] = 1.0
-    return agent.save(path)
+    agent = FACL(gym.make("facl_nav/GoalSeeking-v0"), seed=0).learn(20_000)
+    return agent.save(tmp_path_factory.mktemp("model") / "goal.npz")
 
 
-def test_run_drives_a_facl_policy_to_the_goal_on_the_emulator(
-    tcp_sim: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+def test_run_drives_a_trained_facl_policy_to_the_goal_on_the_emulator(
+    tcp_sim: str, trained_goal_seeker: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    model = hand_set_goal_seeker(tmp_path / "goal.npz")
+    model = trained_goal_seeker
     code = main(
         ["run", "--model", str(model), "--port", tcp_sim, "--goal", "2.0", "1.0", "--quiet"]
     )
@@ -111,10 +106,12 @@ def test_run_a_freshly_trained_model(
     assert code in (0, 3) and summary[0]["steps"] <= 5
 
 
-def test_run_reports_errors_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_run_reports_errors_clearly(
+    tmp_path: Path, trained_goal_seeker: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["run", "--model", str(tmp_path / "none.npz"), "--port", "socket://x:1"]) == 2
     assert "no FACL model" in capsys.readouterr().err
-    model = hand_set_goal_seeker(tmp_path / "goal.npz")
+    model = trained_goal_seeker
     assert main(["run", "--model", str(model), "--port", "socket://127.0.0.1:1"]) == 2
     assert "needs --goal" in capsys.readouterr().err
     port = "socket://127.0.0.1:1"  # nothing listens on port 1
