@@ -22,7 +22,8 @@ training and the evaluation env alike. It replaces the zoo's ``normalize: true``
 (``VecNormalize``), whose running statistics would have to be carried into evaluation.
 
 PPO's action variant is chosen per task from a small measurement (2 seeds, 24 000 env
-steps, 10 held-out evaluation episodes, the table's hyperparameters; final evaluation):
+steps, 10 held-out evaluation episodes, the table's hyperparameters; final evaluation;
+measured before goal seeking's time limit went from 600 to 1000 steps):
 
 =============  =============================  ==============================
 task           discrete (paper's action set)  continuous (Box, Gaussian)
