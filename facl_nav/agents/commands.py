@@ -10,8 +10,14 @@
 * ``memberships.png``: the fuzzy partitions of the inputs;
 * ``summary.json``: the command, parameters, timing and the after-training evaluation.
 
-``eval`` runs a saved model for K episodes (``env.reset(seed=seed + k)``) and reports the
-success, collision and timeout rates and the mean time to goal.
+``--agent ppo|dqn|a2c|sac`` trains a Stable-Baselines3 model instead, with the project's
+hyperparameter table and action variant (:mod:`facl_nav.agents.baselines`), and writes
+``model.zip``, ``monitor.csv``, ``learning_curve.png``, ``trajectories.png`` and
+``summary.json``.
+
+``eval`` runs a saved model (``model.npz`` for FACL, ``model.zip`` for SB3) for K episodes
+(``env.reset(seed=seed + k)``) and reports the success, collision and timeout rates and the
+mean time to goal.
 """
 
 from __future__ import annotations
@@ -28,7 +34,9 @@ import numpy as np
 
 #: Evaluation episodes use seeds from here on, away from any training seed.
 EVAL_SEED_BASE = 100_000
-AGENTS = ("facl",)
+#: ``facl``, or a Stable-Baselines3 algorithm of :mod:`facl_nav.agents.baselines` (the
+#: ``baselines`` extra), trained with the project's hyperparameter table.
+AGENTS = ("facl", "ppo", "dqn", "a2c", "sac")
 
 
 def _json_arg(text: str) -> dict[str, Any]:
@@ -41,9 +49,10 @@ def _json_arg(text: str) -> dict[str, Any]:
     return value
 
 
-def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+def _env_kwargs(args: argparse.Namespace, action_type: str = "continuous") -> dict[str, Any]:
+    """gym.make kwargs from ``--env-kwargs`` and ``--scenario``; ``action_type`` unless set."""
     kwargs = dict(args.env_kwargs or {})
-    kwargs.setdefault("action_type", "continuous")
+    kwargs.setdefault("action_type", action_type)
     if args.scenario is not None:
         kwargs["scenario"] = args.scenario
     return kwargs
@@ -81,7 +90,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.set_defaults(func=train_command)
 
     ev = subparsers.add_parser("eval", help="evaluate a saved model for K episodes")
-    ev.add_argument("--model", type=Path, required=True, help="a model.npz from train")
+    ev.add_argument(
+        "--model", type=Path, required=True, help="a model.npz (FACL) or model.zip (SB3) from train"
+    )
     ev.add_argument("--env", default=None, help="env id (default: the model's)")
     ev.add_argument("--episodes", type=int, default=100, help="number of episodes K")
     ev.add_argument("--seed", type=int, default=EVAL_SEED_BASE, help="seed of episode 0")
@@ -135,6 +146,10 @@ def train_command(args: argparse.Namespace) -> int:
         raise SystemExit("facl-nav train: --steps must be >= 1")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
+    if args.agent != "facl":
+        from facl_nav.agents.baselines import action_type
+
+        return train_sb3(args, out, _env_kwargs(args, action_type(args.agent, args.env)))
     kwargs = _env_kwargs(args)
     env = EpisodeMonitor(_make_env(args.env, kwargs), out / "monitor.csv")
     try:
@@ -202,12 +217,166 @@ def train_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sb3_eval_env(algo: str, env_id: str, kwargs: dict[str, Any]) -> gym.Env:
+    """The env an SB3 model of ``algo`` acts in (``kwargs`` hold its action variant), with
+    the observations rescaled as in training (:func:`facl_nav.agents.baselines.make_baseline`)."""
+    from facl_nav.agents.baselines import hyperparameters, wrap_observation
+
+    env = _make_env(env_id, kwargs)
+    return wrap_observation(env) if hyperparameters(algo, env_id).get("rescale_obs") else env
+
+
+def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> int:
+    """``facl-nav train --agent ppo|dqn|a2c|sac``: the SB3 model with the project's table.
+
+    Writes ``model.zip`` (SB3's format), ``monitor.csv`` (the first env copy's episodes),
+    ``learning_curve.png``, ``trajectories.png`` and ``summary.json``.
+    """
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    from facl_nav.agents.baselines import make_baseline
+    from facl_nav.agents.monitor import EpisodeMonitor
+    from facl_nav.agents.plots import Path2D, panels_of, plot_learning_curve, plot_trajectories
+
+    algo, env_kwargs = args.agent, kwargs
+    training_paths: list[Path2D] = []
+    monitors: list[EpisodeMonitor] = []
+
+    class PathMonitor(EpisodeMonitor):
+        def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+            result = super().step(action)
+            if result[2] or result[3]:
+                row = self.rows[-1]
+                outcome = (
+                    "success" if result[2] and row["is_success"]
+                    else "collision" if row["collision"] else "timeout"
+                )  # fmt: skip
+                training_paths.append(Path2D(
+                    np.asarray(self.unwrapped.path, float), self.unwrapped.scenario, outcome,
+                    f"episode {len(training_paths) + 1} ({outcome})"))  # fmt: skip
+            return result
+
+    def factory() -> gym.Env:
+        env = _make_env(args.env, env_kwargs)
+        if not monitors:  # the first copy keeps the log
+            monitors.append(PathMonitor(env, out / "monitor.csv"))
+            return monitors[0]
+        return env
+
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=args.steps, desc=f"{algo.upper()} {args.env}", unit="step",
+                            disable=args.no_progress)  # fmt: skip
+
+        def _on_step(self) -> bool:
+            self.bar.n = min(self.num_timesteps, args.steps)
+            self.bar.refresh()
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    try:
+        model = make_baseline(algo, factory, seed=args.seed, env_id=args.env, **(args.params or {}))
+    except (TypeError, ValueError) as exc:
+        raise SystemExit(f"facl-nav train: {exc}") from None
+    print(f"{algo.upper()} on {args.env} ({env_kwargs['action_type']} actions),"
+          f" {args.steps} steps, seed {args.seed}")  # fmt: skip
+    t0 = time.perf_counter()
+    model.learn(args.steps, callback=Progress())
+    train_s = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    model.get_env().close()
+
+    eval_env = _sb3_eval_env(algo, args.env, env_kwargs)
+    seeds = [EVAL_SEED_BASE + k for k in range(max(args.eval_episodes, 0))]
+    metrics, runs = evaluate_agent(model, eval_env, seeds) if seeds else ({}, [])
+    eval_env.close()
+
+    name = args.env.split("/")[-1]
+    title = f"{algo.upper()} on {name}"
+    plot_learning_curve(monitors[0].rows, out / "learning_curve.png", f"{title}, seed {args.seed}")
+    rows = [panels_of(training_paths, "during training")] if training_paths else []
+    if runs:
+        rows.append(panels_of([p for _, p in runs], "after training"))
+    if rows:
+        plot_trajectories(rows, out / "trajectories.png", f"{title}: paths")
+    summary = {
+        "command": " ".join(["facl-nav", *sys.argv[1:]]) if sys.argv else "",
+        "env": args.env,
+        "env_kwargs": env_kwargs,
+        "agent": algo,
+        "steps": args.steps,
+        "seed": args.seed,
+        "params": model.facl_nav_info,
+        "train_seconds": round(train_s, 3),
+        "steps_per_second": round(args.steps / train_s, 1),
+        "training_episodes": len(monitors[0].rows),
+        "eval_seeds": seeds,
+        "eval": metrics,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    rate = args.steps / train_s
+    print(f"trained in {train_s:.1f} s ({rate:.0f} steps/s); model {out / 'model.zip'}")
+    if metrics:
+        _print_metrics("after training", metrics)
+    return 0
+
+
+def _eval_sb3(args: argparse.Namespace) -> int:
+    """``facl-nav eval`` of an SB3 ``model.zip`` (its algorithm read from the file)."""
+    import zipfile
+
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    from facl_nav.agents.baselines import _algo_class
+
+    summary_path = args.model.parent / "summary.json"
+    algo = None
+    if summary_path.exists():
+        algo = json.loads(summary_path.read_text()).get("agent")
+    if algo not in AGENTS[1:]:
+        raise SystemExit(
+            f"facl-nav eval: cannot tell the SB3 algorithm of {args.model}: its folder needs"
+            " the summary.json written by facl-nav train"
+        )
+    try:
+        model: BaseAlgorithm = _algo_class(algo).load(args.model, device="cpu")
+    except (zipfile.BadZipFile, ValueError, KeyError) as exc:
+        raise SystemExit(f"facl-nav eval: {args.model} is not a {algo} model: {exc}") from None
+    from facl_nav.agents.baselines import action_type
+
+    env_id = args.env or json.loads(summary_path.read_text())["env"]
+    env = _sb3_eval_env(algo, env_id, _env_kwargs(args, action_type(algo, env_id)))
+    if (
+        model.observation_space.shape != env.observation_space.shape
+        or model.action_space != env.action_space
+    ):
+        raise SystemExit(
+            f"facl-nav eval: {args.model} was trained for observations"
+            f" {model.observation_space.shape} and actions {model.action_space};"
+            f" {env_id} has {env.observation_space.shape} and {env.action_space}"
+        )
+    seeds = [args.seed + k for k in range(args.episodes)]
+    metrics, _ = evaluate_agent(model, env, seeds, deterministic=not args.stochastic)
+    env.close()
+    _print_metrics(f"{args.model} on {env_id}", metrics)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        record = {"model": str(args.model), "env": env_id, "seeds": seeds, **metrics}
+        args.json.write_text(json.dumps(record, indent=2) + "\n")
+    return 0
+
+
 def eval_command(args: argparse.Namespace) -> int:
     """``facl-nav eval``: see the module docstring."""
     from facl_nav.agents.facl import FACL, FACLFileError
 
     if args.episodes < 1:
         raise SystemExit("facl-nav eval: --episodes must be >= 1")
+    if args.model.suffix == ".zip":
+        return _eval_sb3(args)
     try:
         agent = FACL.load(args.model)
     except FACLFileError as exc:
