@@ -81,7 +81,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--scenario", default=None, help="scenario name or 'random'")
     train.add_argument("--env-kwargs", type=_json_arg, default=None, help="JSON for gym.make")
     train.add_argument(
-        "--params", type=_json_arg, default=None, help="JSON of FACL parameter overrides"
+        "--params",
+        type=_json_arg,
+        default=None,
+        help="JSON of parameter overrides (FACL parameters, or SB3 constructor kwargs)",
     )
     train.add_argument(
         "--eval-episodes", type=int, default=20, help="greedy episodes after training"
