@@ -152,12 +152,15 @@ def plot_learning_curve(
         for key, colour in (("is_success", "tab:green"), ("collision", "tab:red")):
             values = np.array([row.get(key, 0.0) for row in rows], dtype=float)
             ax2.plot(steps[w - 1 :], smooth(values), "-", color=colour, label=key)
+        ax1.legend(fontsize=8)
+        ax2.legend(fontsize=8)
+    else:
+        ax1.text(0.5, 0.5, "no episode finished during training", ha="center",
+                 transform=ax1.transAxes)  # fmt: skip
     ax1.set_ylabel("return")
-    ax1.legend(fontsize=8)
     ax2.set_ylabel(f"rate (last {window} episodes)")
     ax2.set_xlabel("environment steps")
     ax2.set_ylim(-0.05, 1.05)
-    ax2.legend(fontsize=8)
     fig.suptitle(title or "learning curve", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
