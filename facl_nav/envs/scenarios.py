@@ -15,8 +15,8 @@ which part is wrong.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
@@ -46,7 +46,6 @@ class Scenario:
     start: tuple[float, float, float] | None = None
     goal: tuple[float, float] | None = None
     name: str = "custom"
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @cached_property
     def segments(self) -> np.ndarray:
@@ -379,6 +378,3 @@ def sample_start_goal(
             float(g[1]),
         )
     return None
-
-
-ScenarioFactory = Callable[[np.random.Generator], Scenario]
