@@ -138,12 +138,85 @@ def _print_metrics(title: str, metrics: dict[str, Any]) -> None:
     )
 
 
+def _path_monitor(env: gym.Env, path: Path) -> Any:
+    """``env`` wrapped in an :class:`EpisodeMonitor` that also keeps each episode's path
+    (``.paths``, :class:`facl_nav.agents.plots.Path2D`) for the trajectory plot."""
+    from facl_nav.agents.monitor import EpisodeMonitor
+    from facl_nav.agents.plots import Path2D
+
+    class PathMonitor(EpisodeMonitor):
+        def __init__(self, env: gym.Env, path: Path) -> None:
+            super().__init__(env, path)
+            self.paths: list[Path2D] = []
+
+        def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+            obs, reward, terminated, truncated, info = super().step(action)
+            if terminated or truncated:
+                outcome = (
+                    "success" if terminated and info.get("is_success")
+                    else "collision" if info.get("collision") else "timeout"
+                )  # fmt: skip
+                self.paths.append(Path2D(
+                    np.asarray(self.unwrapped.path, float), self.unwrapped.scenario, outcome,
+                    f"episode {len(self.paths) + 1} ({outcome})"))  # fmt: skip
+            return obs, reward, terminated, truncated, info
+
+    return PathMonitor(env, path)
+
+
+def _finish_training(
+    args: argparse.Namespace,
+    out: Path,
+    agent: Any,
+    label: str,
+    monitor: Any,
+    eval_env: gym.Env,
+    env_kwargs: dict[str, Any],
+    params: dict[str, Any],
+    train_s: float,
+    model_path: Path,
+) -> dict[str, Any]:
+    """Evaluate on the held-out seeds, draw the learning curve and the paths, write
+    ``summary.json`` and print the outcome; returns the summary."""
+    from facl_nav.agents.plots import panels_of, plot_learning_curve, plot_trajectories
+
+    seeds = [EVAL_SEED_BASE + k for k in range(max(args.eval_episodes, 0))]
+    metrics, runs = evaluate_agent(agent, eval_env, seeds) if seeds else ({}, [])
+    eval_env.close()
+
+    title = f"{label} on {args.env.split('/')[-1]}"
+    plot_learning_curve(monitor.rows, out / "learning_curve.png", f"{title}, seed {args.seed}")
+    rows = [panels_of(monitor.paths, "during training")] if monitor.paths else []
+    if runs:
+        rows.append(panels_of([p for _, p in runs], "after training"))
+    if rows:
+        plot_trajectories(rows, out / "trajectories.png", f"{title}: paths")
+    summary = {
+        "command": " ".join(["facl-nav", *sys.argv[1:]]) if sys.argv else "",
+        "env": args.env,
+        "env_kwargs": env_kwargs,
+        "agent": args.agent,
+        "steps": args.steps,
+        "seed": args.seed,
+        "params": json.loads(json.dumps(params, default=str)),
+        "train_seconds": round(train_s, 3),
+        "steps_per_second": round(args.steps / train_s, 1),
+        "training_episodes": len(monitor.rows),
+        "eval_seeds": seeds,
+        "eval": metrics,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    rate = args.steps / train_s
+    print(f"trained in {train_s:.1f} s ({rate:.0f} steps/s); model {model_path}")
+    if metrics:
+        _print_metrics("after training", metrics)
+    return summary
+
+
 def train_command(args: argparse.Namespace) -> int:
     """``facl-nav train``: see the module docstring."""
     from facl_nav.agents.facl import FACL
     from facl_nav.agents.fis import plot_partitions
-    from facl_nav.agents.monitor import EpisodeMonitor
-    from facl_nav.agents.plots import Path2D, panels_of, plot_learning_curve, plot_trajectories
 
     if args.steps < 1:
         raise SystemExit("facl-nav train: --steps must be >= 1")
@@ -154,67 +227,24 @@ def train_command(args: argparse.Namespace) -> int:
 
         return train_sb3(args, out, _env_kwargs(args, action_type(args.agent, args.env)))
     kwargs = _env_kwargs(args)
-    env = EpisodeMonitor(_make_env(args.env, kwargs), out / "monitor.csv")
+    env = _path_monitor(_make_env(args.env, kwargs), out / "monitor.csv")
     try:
         agent = FACL(env, seed=args.seed, **(args.params or {}))
     except (TypeError, ValueError) as exc:
         raise SystemExit(f"facl-nav train: {exc}") from None
     print(f"{agent!r} on {args.env}, {args.steps} steps, seed {args.seed}")
 
-    training_paths: list[Path2D] = []
-
-    def record(locals_: dict[str, Any], globals_: dict[str, Any]) -> bool:
-        if locals_["action"] is None:  # an episode just ended
-            info = locals_["info"]
-            outcome = (
-                "success" if locals_["terminated"] and info.get("is_success")
-                else "collision" if info.get("collision")
-                else "timeout"
-            )  # fmt: skip
-            n = len(training_paths) + 1
-            training_paths.append(
-                Path2D(np.asarray(env.unwrapped.path, float), env.unwrapped.scenario,
-                       outcome, f"episode {n} ({outcome})")
-            )  # fmt: skip
-        return True
-
     t0 = time.perf_counter()
-    agent.learn(args.steps, callback=record, progress_bar=not args.no_progress)
+    agent.learn(args.steps, progress_bar=not args.no_progress)
     train_s = time.perf_counter() - t0
     model_path = agent.save(out / "model.npz")
     env.close()
 
-    eval_env = _make_env(args.env, kwargs)
-    seeds = [EVAL_SEED_BASE + k for k in range(max(args.eval_episodes, 0))]
-    metrics, runs = evaluate_agent(agent, eval_env, seeds) if seeds else ({}, [])
-    eval_env.close()
-
-    name = args.env.split("/")[-1]
-    plot_learning_curve(env.rows, out / "learning_curve.png", f"FACL on {name}, seed {args.seed}")
-    rows = [panels_of(training_paths, "during training")]
-    if runs:
-        rows.append(panels_of([p for _, p in runs], "after training"))
-    plot_trajectories(rows, out / "trajectories.png", f"FACL on {name}: paths")
+    _finish_training(
+        args, out, agent, "FACL", env, _make_env(args.env, kwargs), kwargs,
+        agent._meta()["params"], train_s, model_path,
+    )  # fmt: skip
     plot_partitions(agent.fis, out / "memberships.png", f"FACL {agent.task_name}: {agent.fis!r}")
-
-    summary = {
-        "command": " ".join(["facl-nav", *sys.argv[1:]]) if sys.argv else "",
-        "env": args.env,
-        "env_kwargs": kwargs,
-        "agent": args.agent,
-        "steps": args.steps,
-        "seed": args.seed,
-        "params": json.loads(json.dumps(agent._meta()["params"])),
-        "train_seconds": round(train_s, 3),
-        "steps_per_second": round(args.steps / train_s, 1),
-        "training_episodes": len(agent.episodes),
-        "eval_seeds": seeds,
-        "eval": metrics,
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"trained in {train_s:.1f} s ({args.steps / train_s:.0f} steps/s); model {model_path}")
-    if metrics:
-        _print_metrics("after training", metrics)
     print(f"wrote {out}/: model.npz monitor.csv learning_curve.png trajectories.png"
           " memberships.png summary.json")  # fmt: skip
     return 0
@@ -239,31 +269,14 @@ def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> in
     from tqdm import tqdm
 
     from facl_nav.agents.baselines import make_baseline
-    from facl_nav.agents.monitor import EpisodeMonitor
-    from facl_nav.agents.plots import Path2D, panels_of, plot_learning_curve, plot_trajectories
 
-    algo, env_kwargs = args.agent, kwargs
-    training_paths: list[Path2D] = []
-    monitors: list[EpisodeMonitor] = []
-
-    class PathMonitor(EpisodeMonitor):
-        def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-            result = super().step(action)
-            if result[2] or result[3]:
-                row = self.rows[-1]
-                outcome = (
-                    "success" if result[2] and row["is_success"]
-                    else "collision" if row["collision"] else "timeout"
-                )  # fmt: skip
-                training_paths.append(Path2D(
-                    np.asarray(self.unwrapped.path, float), self.unwrapped.scenario, outcome,
-                    f"episode {len(training_paths) + 1} ({outcome})"))  # fmt: skip
-            return result
+    algo = args.agent
+    monitors: list[Any] = []
 
     def factory() -> gym.Env:
-        env = _make_env(args.env, env_kwargs)
+        env = _make_env(args.env, kwargs)
         if not monitors:  # the first copy keeps the log
-            monitors.append(PathMonitor(env, out / "monitor.csv"))
+            monitors.append(_path_monitor(env, out / "monitor.csv"))
             return monitors[0]
         return env
 
@@ -284,7 +297,7 @@ def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> in
         model = make_baseline(algo, factory, seed=args.seed, env_id=args.env, **(args.params or {}))
     except (TypeError, ValueError) as exc:
         raise SystemExit(f"facl-nav train: {exc}") from None
-    print(f"{algo.upper()} on {args.env} ({env_kwargs['action_type']} actions),"
+    print(f"{algo.upper()} on {args.env} ({kwargs['action_type']} actions),"
           f" {args.steps} steps, seed {args.seed}")  # fmt: skip
     t0 = time.perf_counter()
     model.learn(args.steps, callback=Progress())
@@ -292,38 +305,23 @@ def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> in
     model.save(out / "model.zip")
     model.get_env().close()
 
-    eval_env = _sb3_eval_env(algo, args.env, env_kwargs)
-    seeds = [EVAL_SEED_BASE + k for k in range(max(args.eval_episodes, 0))]
-    metrics, runs = evaluate_agent(model, eval_env, seeds) if seeds else ({}, [])
-    eval_env.close()
+    _finish_training(
+        args, out, model, algo.upper(), monitors[0], _sb3_eval_env(algo, args.env, kwargs),
+        kwargs, model.facl_nav_info, train_s, out / "model.zip",
+    )  # fmt: skip
+    return 0
 
-    name = args.env.split("/")[-1]
-    title = f"{algo.upper()} on {name}"
-    plot_learning_curve(monitors[0].rows, out / "learning_curve.png", f"{title}, seed {args.seed}")
-    rows = [panels_of(training_paths, "during training")] if training_paths else []
-    if runs:
-        rows.append(panels_of([p for _, p in runs], "after training"))
-    if rows:
-        plot_trajectories(rows, out / "trajectories.png", f"{title}: paths")
-    summary = {
-        "command": " ".join(["facl-nav", *sys.argv[1:]]) if sys.argv else "",
-        "env": args.env,
-        "env_kwargs": env_kwargs,
-        "agent": algo,
-        "steps": args.steps,
-        "seed": args.seed,
-        "params": model.facl_nav_info,
-        "train_seconds": round(train_s, 3),
-        "steps_per_second": round(args.steps / train_s, 1),
-        "training_episodes": len(monitors[0].rows),
-        "eval_seeds": seeds,
-        "eval": metrics,
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
-    rate = args.steps / train_s
-    print(f"trained in {train_s:.1f} s ({rate:.0f} steps/s); model {out / 'model.zip'}")
-    if metrics:
-        _print_metrics("after training", metrics)
+
+def _evaluate_and_report(args: argparse.Namespace, agent: Any, env: gym.Env, env_id: str) -> int:
+    """``facl-nav eval``'s common tail: K episodes, the printed rates, the optional JSON."""
+    seeds = [args.seed + k for k in range(args.episodes)]
+    metrics, _ = evaluate_agent(agent, env, seeds, deterministic=not args.stochastic)
+    env.close()
+    _print_metrics(f"{args.model} on {env_id}", metrics)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        record = {"model": str(args.model), "env": env_id, "seeds": seeds, **metrics}
+        args.json.write_text(json.dumps(record, indent=2) + "\n")
     return 0
 
 
@@ -361,15 +359,7 @@ def _eval_sb3(args: argparse.Namespace) -> int:
             f" {model.observation_space.shape} and actions {model.action_space};"
             f" {env_id} has {env.observation_space.shape} and {env.action_space}"
         )
-    seeds = [args.seed + k for k in range(args.episodes)]
-    metrics, _ = evaluate_agent(model, env, seeds, deterministic=not args.stochastic)
-    env.close()
-    _print_metrics(f"{args.model} on {env_id}", metrics)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        record = {"model": str(args.model), "env": env_id, "seeds": seeds, **metrics}
-        args.json.write_text(json.dumps(record, indent=2) + "\n")
-    return 0
+    return _evaluate_and_report(args, model, env, env_id)
 
 
 def eval_command(args: argparse.Namespace) -> int:
@@ -392,12 +382,4 @@ def eval_command(args: argparse.Namespace) -> int:
         agent.set_env(env)
     except FACLFileError as exc:
         raise SystemExit(f"facl-nav eval: {exc}") from None
-    seeds = [args.seed + k for k in range(args.episodes)]
-    metrics, _ = evaluate_agent(agent, env, seeds, deterministic=not args.stochastic)
-    env.close()
-    _print_metrics(f"{args.model} on {env_id}", metrics)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        record = {"model": str(args.model), "env": env_id, "seeds": seeds, **metrics}
-        args.json.write_text(json.dumps(record, indent=2) + "\n")
-    return 0
+    return _evaluate_and_report(args, agent, env, env_id)

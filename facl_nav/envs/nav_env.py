@@ -76,7 +76,7 @@ from facl_nav.envs.scenarios import (
     random_cluttered,
     sample_start_goal,
 )
-from facl_nav.envs.tasks import GOAL_RADIUS, Command, Reading, make_task
+from facl_nav.envs.tasks import GOAL_RADIUS, Command, Reading, make_task, reset_options
 from facl_nav.envs.world import World
 
 _DEFAULT_SCENARIO = {
@@ -190,10 +190,7 @@ class NavEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - set(_RESET_OPTIONS)
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: {_RESET_OPTIONS}")
+        options = reset_options(options, _RESET_OPTIONS)
         scenario = self._episode_scenario(options)
         if self.world is None or not _same_map(self.world.scenario, scenario):
             self.world = World(scenario, **self._world_kwargs)

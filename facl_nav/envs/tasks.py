@@ -175,6 +175,15 @@ def avoidance_reward(
     return -1.0
 
 
+def reset_options(options: dict[str, Any] | None, allowed: tuple[str, ...]) -> dict[str, Any]:
+    """A copy of ``reset(options=...)``; a key outside ``allowed`` is a ValueError."""
+    options = dict(options or {})
+    unknown = set(options) - set(allowed)
+    if unknown:
+        raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: {allowed}")
+    return options
+
+
 class Task:
     """One behaviour of the paper. Build it with :func:`make_task`.
 

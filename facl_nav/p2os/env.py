@@ -48,7 +48,7 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.envs import pioneer
-from facl_nav.envs.tasks import GOAL_RADIUS, Command, Reading, make_task
+from facl_nav.envs.tasks import GOAL_RADIUS, Command, Reading, make_task, reset_options
 from facl_nav.p2os.link import LinkState, P2OSLink
 from facl_nav.p2os.params import ParamsOverride
 from facl_nav.p2os.protocol import DEFAULT_BAUD
@@ -154,10 +154,7 @@ class P2OSEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - set(_RESET_OPTIONS)
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: {_RESET_OPTIONS}")
+        options = reset_options(options, _RESET_OPTIONS)
         goal = _goal_tuple(options["goal"]) if "goal" in options else self.default_goal
         if goal is None and self.task.uses_goal:
             raise ValueError(
