@@ -374,7 +374,11 @@ def _nb_value(rules, phi, v):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _nb_elect(rules, phi, elected, q, counts, psi, s_p, rho_tab):  # pragma: no cover
+def _nb_elect(
+    rules, phi, elected, q, counts, psi, s_p, rho_tab, deterministic=False, count=True
+):  # fmt: skip  # pragma: no cover - compiled
+    """(17)/(20) in every firing rule: argmax of q + eta (21)-(22) + rho (24), or of q
+    alone if ``deterministic``; ``count`` adds the elections to ``counts`` (25)."""
     n_act = q.shape[1]
     horizon = rho_tab.shape[0]
     for s in range(rules.shape[0]):
@@ -382,25 +386,29 @@ def _nb_elect(rules, phi, elected, q, counts, psi, s_p, rho_tab):  # pragma: no 
             elected[s] = -1
             continue
         i = rules[s]
-        qmax = q[i, 0]
-        qmin = q[i, 0]
-        pmax = psi[s, 0]
-        for u in range(1, n_act):
-            qmax = max(qmax, q[i, u])
-            qmin = min(qmin, q[i, u])
-            pmax = max(pmax, psi[s, u])
-        s_f = 1.0 if qmax == qmin else s_p * (qmax - qmin) / pmax  # (21)
+        s_f = 0.0
+        if not deterministic:
+            qmax = q[i, 0]
+            qmin = q[i, 0]
+            pmax = psi[s, 0]
+            for u in range(1, n_act):
+                qmax = max(qmax, q[i, u])
+                qmin = min(qmin, q[i, u])
+                pmax = max(pmax, psi[s, u])
+            s_f = 1.0 if qmax == qmin else s_p * (qmax - qmin) / pmax  # (21)
         best = -1
         best_score = -np.inf
         for u in range(n_act):
-            n = counts[i, u]
-            directed = rho_tab[n] if n < horizon else 0.0  # (24)
-            score = q[i, u] + s_f * psi[s, u] + directed  # (20), (22)
+            score = q[i, u]
+            if not deterministic:
+                n = counts[i, u]
+                score = score + s_f * psi[s, u] + (rho_tab[n] if n < horizon else 0.0)  # (20)
             if score > best_score:
                 best_score = score
                 best = u
         elected[s] = best
-        counts[i, best] += 1  # (25)
+        if count:
+            counts[i, best] += 1  # (25)
 
 
 @njit(cache=True)
@@ -498,38 +506,14 @@ def nb_act(
 ):  # fmt: skip  # pragma: no cover - compiled
     """The policy alone: elect (greedy if ``deterministic``) and infer (4); no learning."""
     fire_kernel(x, peaks, offsets, strides, rules, phi)
-    n_act = q.shape[1]
-    horizon = rho_tab.shape[0]
+    _nb_elect(rules, phi, elected, q, counts, psi, s_p, rho_tab, deterministic, False)
     rot = 0.0
     trans = 0.0
     for s in range(rules.shape[0]):
-        if phi[s] <= 0.0:
-            elected[s] = -1
-            continue
-        i = rules[s]
-        s_f = 0.0
-        if not deterministic:
-            qmax = q[i, 0]
-            qmin = q[i, 0]
-            pmax = psi[s, 0]
-            for u in range(1, n_act):
-                qmax = max(qmax, q[i, u])
-                qmin = min(qmin, q[i, u])
-                pmax = max(pmax, psi[s, u])
-            s_f = 1.0 if qmax == qmin else s_p * (qmax - qmin) / pmax  # (21)
-        best = -1
-        best_score = -np.inf
-        for u in range(n_act):
-            score = q[i, u]
-            if not deterministic:
-                n = counts[i, u]
-                score = score + s_f * psi[s, u] + (rho_tab[n] if n < horizon else 0.0)  # (20)
-            if score > best_score:
-                best_score = score
-                best = u
-        elected[s] = best
-        rot += phi[s] * actions[best, 0]  # (4)
-        trans += phi[s] * actions[best, 1]
+        u = elected[s]
+        if u >= 0:
+            rot += phi[s] * actions[u, 0]  # (4)
+            trans += phi[s] * actions[u, 1]
     out[0] = rot
     out[1] = trans
 
