@@ -92,10 +92,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     train.set_defaults(func=train_command)
 
-    ev = subparsers.add_parser("eval", help="evaluate a saved model for K episodes")
-    ev.add_argument(
-        "--model", type=Path, required=True, help="a model.npz (FACL) or model.zip (SB3) from train"
+    ev = subparsers.add_parser(
+        "eval", help="evaluate a saved model (or the hand-written rule) for K episodes"
     )
+    ev.add_argument(
+        "--model", type=Path, default=None,
+        help="a model.npz (FACL) or model.zip (SB3) from train; not with --agent rule",
+    )  # fmt: skip
+    ev.add_argument(
+        "--agent", choices=("model", "rule"), default="model",
+        help="'model' (default): the --model file; 'rule': the hand-written reactive rule"
+        " (facl_nav.agents.rule), which needs --env",
+    )  # fmt: skip
     ev.add_argument("--env", default=None, help="env id (default: the model's)")
     ev.add_argument("--episodes", type=int, default=100, help="number of episodes K")
     ev.add_argument("--seed", type=int, default=EVAL_SEED_BASE, help="seed of episode 0")
@@ -362,12 +370,29 @@ def _eval_sb3(args: argparse.Namespace) -> int:
     return _evaluate_and_report(args, model, env, env_id)
 
 
+def _eval_rule(args: argparse.Namespace) -> int:
+    """``facl-nav eval --agent rule``: the hand-written reactive rule on ``--env``."""
+    from facl_nav.agents.rule import ReactiveRule
+
+    if args.model is not None:
+        raise SystemExit("facl-nav eval: --agent rule takes no --model (the rule learns nothing)")
+    if args.env is None:
+        raise SystemExit("facl-nav eval: --agent rule needs --env ID")
+    env = _make_env(args.env, _env_kwargs(args))
+    args.model = Path("rule")
+    return _evaluate_and_report(args, ReactiveRule(env), env, args.env)
+
+
 def eval_command(args: argparse.Namespace) -> int:
     """``facl-nav eval``: see the module docstring."""
     from facl_nav.agents.facl import FACL, FACLFileError
 
     if args.episodes < 1:
         raise SystemExit("facl-nav eval: --episodes must be >= 1")
+    if args.agent == "rule":
+        return _eval_rule(args)
+    if args.model is None:
+        raise SystemExit("facl-nav eval: pass --model DIR/model.npz|model.zip, or --agent rule")
     if args.model.suffix == ".zip":
         return _eval_sb3(args)
     try:

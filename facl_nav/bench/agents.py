@@ -9,6 +9,9 @@ factory and a seed, how to train it for an exact number of env steps, and which 
   own default parameters (the paper's, per task).
 * ``ppo``, ``dqn``, ``a2c``, ``sac``: Stable-Baselines3 with the table of
   :mod:`facl_nav.agents.baselines` (CPU, torch threads fixed).
+* ``rule``: the hand-written reactive rule of :mod:`facl_nav.agents.rule`, the floor every
+  learner is compared with. It learns nothing: its budget is counted, no env step is taken,
+  and its curve is flat.
 
 Register another agent by adding an entry to :data:`AGENTS`.
 """
@@ -42,6 +45,8 @@ class AgentEntry:
     #: env id -> env steps the agent takes at once (its number of env copies); the budget
     #: must be a multiple of it to be met exactly.
     step_multiple: Callable[[str], int] = field(default=lambda env_id: 1)
+    #: False for a fixed policy (the rule): it is evaluated once, at env step 0.
+    learns: bool = True
 
 
 # --- FACL -----------------------------------------------------------------------------
@@ -67,6 +72,26 @@ def _facl_describe(env_id: str) -> dict[str, Any]:
     if task is not None:
         desc["params"] = asdict(preset(task))
     return desc
+
+
+# --- the hand-written rule --------------------------------------------------------------
+def _rule_build(make_env: EnvFactory, seed: int, env_id: str, torch_threads: int) -> Any:
+    from facl_nav.agents.rule import ReactiveRule
+
+    return ReactiveRule(make_env())
+
+
+def _rule_describe(env_id: str) -> dict[str, Any]:
+    from facl_nav.agents import rule
+
+    return {
+        "action_type": "continuous",
+        "front_m": rule.FRONT_M,
+        "side_m": rule.SIDE_M,
+        "gain": rule.GAIN,
+        "aligned_deg": rule.ALIGNED_DEG,
+        "goal_margin_m": rule.GOAL_MARGIN_M,
+    }
 
 
 # --- Stable-Baselines3 ------------------------------------------------------------------
@@ -118,6 +143,14 @@ AGENTS: dict[str, AgentEntry] = {
         describe=_facl_describe,
     ),
     **{algo: _sb3_entry(algo) for algo in ("ppo", "dqn", "a2c", "sac")},
+    "rule": AgentEntry(
+        "rule",
+        action_type=lambda env_id: "continuous",
+        build=_rule_build,
+        learn=lambda agent, steps: None,
+        describe=_rule_describe,
+        learns=False,
+    ),
 }
 
 

@@ -258,7 +258,7 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
     entry.learn(agent, spec.steps)
     train_time = clock.train_time()
     clock.flush()
-    if evals[-1]["env_steps"] != clock.count or clock.count == 0:
+    if entry.learns and (evals[-1]["env_steps"] != clock.count or clock.count == 0):
         do_eval(clock.count, train_time)
     for env in eval_envs:
         env.close()
@@ -266,7 +266,7 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
     info = dict(getattr(agent, "facl_nav_info", {}) or {})
     return {
         "env_steps": clock.count,
-        "budget_exact": clock.count == spec.steps,
+        "budget_exact": clock.count == spec.steps or not entry.learns,
         "train_wall_time_s": train_time,
         "eval_wall_time_s": clock.eval_time,
         "goal_directed": goal_directed,
