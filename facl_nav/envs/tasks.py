@@ -27,8 +27,9 @@ translation, so the paper's "Vit = 0" case never occurs and the goal term pays o
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium import spaces
@@ -41,6 +42,9 @@ from facl_nav.envs.pioneer import (
     SONAR_MIN_RANGE,
 )
 from facl_nav.envs.scenarios import MAX_MAP_SIDE
+
+if TYPE_CHECKING:
+    from facl_nav.envs.task_config import TaskConfig
 
 #: Goal-seeking rotations (deg/s) and translations (mm/s); discrete index = 3 * i_rot + i_trans.
 GOAL_ROTATIONS_DEG_S = (-20.0, -10.0, -5.0, 0.0, 5.0, 10.0, 20.0)
@@ -195,45 +199,34 @@ class Task:
     uses_goal: bool = True
     uses_sonar: bool = True
 
-    def __init__(
-        self,
-        action_type: str = "continuous",
-        include_raw_sonar: bool = False,
-        goal_radius: float = GOAL_RADIUS,
-        close_radius: float | None = None,
-        avoidance_horizon: float | None = None,
-        success_reward: float = 0.0,
-        collision_reward: float = 0.0,
-        goal_reward_mode: str = "paper",
-    ) -> None:
-        if action_type not in ACTION_TYPES:
-            raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
-        if not goal_radius > 0:
-            raise ValueError(f"goal_radius must be > 0 m, got {goal_radius}")
-        if avoidance_horizon is not None and not avoidance_horizon > 0:
-            raise ValueError(f"avoidance_horizon must be > 0 m or None, got {avoidance_horizon}")
+    def __init__(self, config: TaskConfig | None = None, **options: Any) -> None:
+        """Build the task of ``config`` (a :class:`~facl_nav.envs.task_config.TaskConfig`
+        of this behaviour), or of ``TaskConfig.make(self.name, **options)`` without one."""
+        from facl_nav.envs.task_config import TaskConfig
+
+        if config is None:
+            config = TaskConfig.make(self.name, **options)
+        elif options:
+            raise TypeError(f"pass a TaskConfig or options, not both (got {sorted(options)})")
+        elif not isinstance(config, TaskConfig):
+            raise TypeError(f"config must be a TaskConfig, got {type(config).__name__}")
+        if config.name != self.name:
+            raise ValueError(f"a {config.name} config cannot build the {self.name} task")
+        #: The validated settings this task was built from.
+        self.config = config
         #: Distance (m) beyond which the avoidance reward ignores obstacles (None: paper).
-        self.avoidance_horizon = avoidance_horizon
-        for name, value in (
-            ("success_reward", success_reward),
-            ("collision_reward", collision_reward),
-        ):
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be a finite number, got {value}")
-        if goal_reward_mode not in GOAL_REWARD_MODES:
-            raise ValueError(
-                f"goal_reward_mode must be one of {GOAL_REWARD_MODES}, got {goal_reward_mode!r}"
-            )
+        self.avoidance_horizon = config.avoidance_horizon
         #: "paper" (section 4.1) or "rotation" (:func:`rotation_goal_reward`).
-        self.goal_reward_mode = goal_reward_mode
+        self.goal_reward_mode = config.goal_reward_mode
         #: Added on the step that reaches the goal / collides (0 in the paper).
-        self.success_reward = float(success_reward)
-        self.collision_reward = float(collision_reward)
-        self.action_type = action_type
-        self.include_raw_sonar = bool(include_raw_sonar)
-        self.goal_radius = float(goal_radius)
+        self.success_reward = config.success_reward
+        self.collision_reward = config.collision_reward
+        self.action_type = config.action_type
+        self.include_raw_sonar = config.include_raw_sonar
+        self.goal_radius = config.goal_radius
         #: "Close to the goal" of the goal reward (m); by default the success radius.
-        self.close_radius = float(goal_radius if close_radius is None else close_radius)
+        close = config.close_radius
+        self.close_radius = config.goal_radius if close is None else close
         self.observation_space = self._observation_space()
         self.action_space = self._action_space()
         self._goal = (0.0, 0.0)
@@ -474,8 +467,16 @@ TASKS: dict[str, type[Task]] = {
 }
 
 
-def make_task(name: str, action_type: str = "continuous", **kwargs: Any) -> Task:
-    """The task of a behaviour: ``goal_seeking``, ``obstacle_avoidance`` or ``fused``."""
-    if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; allowed: {', '.join(TASK_NAMES)}")
-    return TASKS[name](action_type=action_type, **kwargs)
+def make_task(config: TaskConfig | Mapping[str, Any] | str, **options: Any) -> Task:
+    """The task of a :class:`~facl_nav.envs.task_config.TaskConfig` (or its dict), or of a
+    behaviour's name (``goal_seeking``, ``obstacle_avoidance`` or ``fused``) with
+    ``version=`` and options as in :meth:`facl_nav.envs.task_config.TaskConfig.make`."""
+    from facl_nav.envs.task_config import TaskConfig
+
+    if isinstance(config, str):
+        config = TaskConfig.make(config, **options)
+    elif options:
+        raise TypeError(f"pass a TaskConfig or a name with options, not both ({sorted(options)})")
+    else:
+        config = TaskConfig.coerce(config)
+    return TASKS[config.name](config)
