@@ -1,6 +1,8 @@
 """The Gymnasium env of the paper's behaviours on a simulated P2-DX.
 
-One class serves the three env ids; the behaviour is chosen by the ``task`` kwarg.
+One class serves the six simulated env ids (three behaviours, two versions); the behaviour
+is chosen by the ``task`` kwarg, the reward version by ``version``. The loop (reset, step,
+info) is :class:`facl_nav.envs.base.TaskEnv`'s, shared with the P2OS env.
 
 ## Description
 A Pioneer P2-DX with its 8 front sonars drives in a 2D pymunk world of walls and convex or
@@ -37,6 +39,19 @@ the translation: +1 turning towards the goal, +1 aligned within 1 degree, -1 oth
 ``avoidance_horizon`` (m, default None = the paper's rule) is also outside the paper:
 the avoidance reward then treats both sides as clear beyond that distance, so in open space
 every rotation scores -1 and only the goal term distinguishes actions.
+``close_radius`` (m, default None = ``goal_radius``) is "close to the goal" of the goal
+reward.
+
+## Task settings
+The task options (``action_type``, ``include_raw_sonar``, ``goal_radius``,
+``close_radius``, ``avoidance_horizon``, ``success_reward``, ``collision_reward``,
+``goal_reward_mode``) with ``task`` and ``version`` make one validated
+:class:`~facl_nav.envs.task_config.TaskConfig` (``env.unwrapped.task_config``); an option
+not given takes the default of its version (:data:`facl_nav.envs.task_config.VERSION_DEFAULTS`).
+``task_config=`` (a TaskConfig or its ``to_dict()``) gives them all at once; an option
+passed beside it must agree with it, else a
+:class:`~facl_nav.envs.task_config.TaskConfigError` names the conflict. The P2OS env takes
+the same settings.
 
 ## Episode end
 Terminated on a collision (touching a wall or obstacle) or, for goal seeking and fusion, on
@@ -56,16 +71,26 @@ scenario keeps its own start and goal unless ``randomize=True``); avoidance and 
 ## info (at reset and every step)
 ``pose`` (x m, y m, theta rad), ``sonar`` (8 ranges, m), ``command`` (rotation deg/s,
 translation mm/s), ``collision``, ``is_success``, ``distance_to_goal`` (m), ``reward_terms``.
+
+## Version History
+- v1 (``GoalSeeking-v1``, ``ObstacleAvoidance-v1``, ``FusedNavigation-v1``): the project's
+  reading (DESIGN.md section 4b). Same observations, actions, physics and episode rules as
+  v0; the reward options default to ``VERSION_DEFAULTS[(task, 1)]`` (the single source of
+  truth: success and collision rewards, and for the fusion the rotation goal term and an
+  avoidance horizon).
+- v0: the paper's rewards to the letter (all options off). Never changed.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from facl_nav.envs.base import TaskEnv
 from facl_nav.envs.pioneer import CONTROL_PERIOD, SONAR_RAYS_PER_BEAM
 from facl_nav.envs.planning import OccupancyGrid
 from facl_nav.envs.scenarios import (
@@ -76,7 +101,8 @@ from facl_nav.envs.scenarios import (
     random_cluttered,
     sample_start_goal,
 )
-from facl_nav.envs.tasks import GOAL_RADIUS, Command, Reading, make_task, reset_options
+from facl_nav.envs.task_config import VERSION_DEFAULT, TaskConfig, resolve_task_config
+from facl_nav.envs.tasks import Command, Reading
 from facl_nav.envs.world import World
 
 _DEFAULT_SCENARIO = {
@@ -89,46 +115,69 @@ _RESET_OPTIONS = ("scenario", "start", "goal")
 MIN_START_GOAL_DISTANCE = 1.5
 
 
-class NavEnv(gym.Env):
-    """P2-DX navigation env; see the module docstring for spaces, rewards and options."""
+class NavEnv(TaskEnv):
+    """P2-DX navigation env; see the module docstring for spaces, rewards and options.
+
+    Args:
+        task: ``goal_seeking``, ``obstacle_avoidance`` or ``fused`` (default ``fused``).
+        action_type, include_raw_sonar, goal_radius, avoidance_horizon, success_reward,
+            collision_reward, goal_reward_mode, close_radius: the task options (see
+            :class:`~facl_nav.envs.task_config.TaskConfig`); not given, they take the
+            defaults of ``version``.
+        scenario, randomize, map_options: the maps, starts and goals (module docstring).
+        rays_per_beam, sonar_noise_std, sonar_dropout: the simulated sonar.
+        render_mode: ``rgb_array``, ``human`` or None.
+        version: the task's reward version, 0 (the paper's) or 1 (the project's reading).
+        task_config: a :class:`~facl_nav.envs.task_config.TaskConfig` or its dict, instead
+            of the task arguments above; a task argument given beside it must agree with
+            it (else :class:`~facl_nav.envs.task_config.TaskConfigError`).
+    """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": int(1 / CONTROL_PERIOD)}
+    reset_option_keys = _RESET_OPTIONS
 
     def __init__(
         self,
-        task: str = "fused",
-        action_type: str = "continuous",
+        task: str = VERSION_DEFAULT,
+        action_type: str = VERSION_DEFAULT,
         scenario: str | Mapping[str, Any] | Scenario | None = None,
         randomize: bool | None = None,
         map_options: Mapping[str, Any] | None = None,
-        include_raw_sonar: bool = False,
-        goal_radius: float = GOAL_RADIUS,
-        avoidance_horizon: float | None = None,
-        success_reward: float = 0.0,
-        collision_reward: float = 0.0,
-        goal_reward_mode: str = "paper",
+        include_raw_sonar: bool = VERSION_DEFAULT,
+        goal_radius: float = VERSION_DEFAULT,
+        avoidance_horizon: float | None = VERSION_DEFAULT,
+        success_reward: float = VERSION_DEFAULT,
+        collision_reward: float = VERSION_DEFAULT,
+        goal_reward_mode: str = VERSION_DEFAULT,
         rays_per_beam: int = SONAR_RAYS_PER_BEAM,
         sonar_noise_std: float = 0.0,
         sonar_dropout: float = 0.0,
         render_mode: str | None = None,
+        *,
+        close_radius: float | None = VERSION_DEFAULT,
+        version: int = VERSION_DEFAULT,
+        task_config: TaskConfig | Mapping[str, Any] | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None,"
                 f" got {render_mode!r}"
             )
-        self.task = make_task(
-            task,
-            action_type=action_type,
-            include_raw_sonar=include_raw_sonar,
-            goal_radius=goal_radius,
-            avoidance_horizon=avoidance_horizon,
-            success_reward=success_reward,
-            collision_reward=collision_reward,
-            goal_reward_mode=goal_reward_mode,
+        super().__init__(
+            resolve_task_config(
+                task_config,
+                task=task,
+                version=version,
+                action_type=action_type,
+                include_raw_sonar=include_raw_sonar,
+                goal_radius=goal_radius,
+                close_radius=close_radius,
+                avoidance_horizon=avoidance_horizon,
+                success_reward=success_reward,
+                collision_reward=collision_reward,
+                goal_reward_mode=goal_reward_mode,
+            )
         )
-        self.observation_space = self.task.observation_space
-        self.action_space = self.task.action_space
         self.render_mode = render_mode
         spec = _DEFAULT_SCENARIO[self.task.name] if scenario is None else scenario
         self._random_maps = isinstance(spec, str) and spec == "random"
@@ -147,9 +196,6 @@ class NavEnv(gym.Env):
         self._start_grid: OccupancyGrid | None = None
         self.world: World | None = None
         self.scenario: Scenario | None = None
-        self.goal: np.ndarray | None = None
-        self.path: list[tuple[float, float]] = []
-        self._reading: Reading | None = None
         self._renderer = None
 
     # --- episode ----------------------------------------------------------------------
@@ -186,40 +232,21 @@ class NavEnv(gym.Env):
             )
         return scenario
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        options = reset_options(options, _RESET_OPTIONS)
+    def _start_episode(self, options: dict[str, Any]) -> tuple[Reading, np.ndarray | None]:
         scenario = self._episode_scenario(options)
         if self.world is None or not _same_map(self.world.scenario, scenario):
             self.world = World(scenario, **self._world_kwargs)
         self.scenario = scenario
         self.world.scenario = scenario
         self.world.set_pose(*scenario.start)
-        self.goal = None if scenario.goal is None else np.asarray(scenario.goal, dtype=np.float64)
-        self._reading = self.world.reading(self.np_random)
-        obs = self.task.reset(self._reading, self.goal)
-        self.path = [(scenario.start[0], scenario.start[1])]
-        self._command = Command(0.0, 0.0)
-        info = self.task.info(self._reading, self._command, False, {})
-        if self.render_mode == "human":
-            self.render()
-        return obs, info
+        goal = None if scenario.goal is None else np.asarray(scenario.goal, dtype=np.float64)
+        return self.world.reading(self.np_random), goal
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if self.world is None:
-            raise RuntimeError("call reset() before step()")
-        command = self.task.decode_action(action)
-        self.world.step(command.trans_mm_s / 1000.0, np.deg2rad(command.rot_deg_s), CONTROL_PERIOD)
-        reading = self.world.reading(self.np_random)
-        result = self.task.step(reading, command)
-        self._reading, self._command = reading, command
-        self.path.append((reading.pose[0], reading.pose[1]))
-        info = self.task.info(reading, command, result.is_success, result.reward_terms)
-        if self.render_mode == "human":
-            self.render()
-        return result.observation, result.reward, result.terminated, False, info
+    def _execute(self, command: Command) -> tuple[Command, Reading]:
+        self.world.step(
+            command.trans_mm_s / 1000.0, math.radians(command.rot_deg_s), CONTROL_PERIOD
+        )
+        return command, self.world.reading(self.np_random)
 
     # --- rendering --------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

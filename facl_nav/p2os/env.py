@@ -2,8 +2,9 @@
 
 ## Description
 The same tasks as the simulated envs (:mod:`facl_nav.envs.tasks`: observations, rewards,
-termination, line for line); only the body differs: readings come from the robot's SIPs and
-actions go out as VEL (mm/s) and RVEL (deg/s) commands.
+termination, line for line) and the same loop (:class:`facl_nav.envs.base.TaskEnv`); only
+the body differs: readings come from the robot's SIPs and actions go out as VEL (mm/s) and
+RVEL (deg/s) commands.
 
     env = gymnasium.make("facl_nav/P2OS-v0", task="goal_seeking",
                          port="socket://127.0.0.1:8101", goal=(2.0, 0.0))
@@ -11,10 +12,19 @@ actions go out as VEL (mm/s) and RVEL (deg/s) commands.
 ``port`` is a pyserial URL: a device path (``/dev/ttyUSB0``) for a real robot,
 ``socket://host:port`` for the emulator (``facl-nav p2os-sim``) or MobileSim.
 
+## Task settings
+The same as the simulated env's (see :mod:`facl_nav.envs.nav_env`): ``task`` is one of
+``goal_seeking``, ``obstacle_avoidance``, ``fused``; ``version`` 0 (the paper's rewards,
+default) or 1 (the project's reading); the options ``action_type`` (``continuous`` or
+``discrete``), ``include_raw_sonar``, ``goal_radius``, ``close_radius``,
+``avoidance_horizon``, ``success_reward``, ``collision_reward`` and ``goal_reward_mode``
+take the version's defaults when not given. Or ``task_config=`` a
+:class:`~facl_nav.envs.task_config.TaskConfig` (or its dict), such as the one a saved model
+carries (``facl-nav run`` passes it); an option given beside it must agree with it.
+``env.unwrapped.task_config`` is the config in use.
+
 ## Spaces
-Those of the task (see :class:`facl_nav.envs.nav_env.NavEnv`): ``task`` is one of
-``goal_seeking``, ``obstacle_avoidance``, ``fused``; ``action_type`` ``continuous`` or
-``discrete``.
+Those of the task (see :class:`facl_nav.envs.nav_env.NavEnv`).
 
 ## Frames
 The goal ``(x, y)`` (m) is in the odometry frame that :meth:`reset` zeroes with SETO: the
@@ -25,7 +35,8 @@ robot's pose at reset is the origin, x forward, y to its left. ``reset(options={
 Each step sends the decoded command, clamped to the safe limits of
 :mod:`facl_nav.envs.pioneer` (``max_trans_mm_s``, ``max_rot_deg_s``), then waits for the
 next SIP at least half a cycle after the previous step's: steps follow the robot's 100 ms
-SIP cycle. Sonar readings are the last of each sonar (a SIP carries only those fired since
+SIP cycle. The reward and ``info["command"]`` judge the command as sent (after the clamp).
+Sonar readings are the last of each sonar (a SIP carries only those fired since
 the previous one), clipped to [0.1, 5] m. A pressed bumper or a stalled wheel is a collision.
 When an episode terminates the robot is halted (STOP, VEL 0, RVEL 0).
 
@@ -35,8 +46,10 @@ as sent), ``collision``, ``is_success``, ``distance_to_goal`` (m), ``reward_term
 
 ## Safety
 The robot is connected at the first reset. :meth:`close`, any exception in ``reset`` or
-``step``, and SIGINT/SIGTERM stop it (STOP, VEL 0, RVEL 0), disable its motors (ENABLE 0) and
-close the connection (CLOSE); closing twice is harmless. See :mod:`facl_nav.p2os.link`.
+``step`` (an invalid action or reset option included: the env is then closed and a new
+one must be made), and SIGINT/SIGTERM stop it (STOP, VEL 0, RVEL 0), disable its motors
+(ENABLE 0) and close the connection (CLOSE); closing twice is harmless. See
+:mod:`facl_nav.p2os.link`.
 """
 
 from __future__ import annotations
@@ -44,11 +57,12 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from facl_nav.envs import pioneer
-from facl_nav.envs.tasks import GOAL_RADIUS, Command, Reading, make_task, reset_options
+from facl_nav.envs.base import TaskEnv
+from facl_nav.envs.task_config import VERSION_DEFAULT, TaskConfig, resolve_task_config
+from facl_nav.envs.tasks import Command, Reading
 from facl_nav.p2os.link import LinkState, P2OSLink
 from facl_nav.p2os.params import ParamsOverride
 from facl_nav.p2os.protocol import DEFAULT_BAUD
@@ -66,11 +80,11 @@ def _goal_tuple(goal: Any) -> tuple[float, float]:
     return x, y
 
 
-class P2OSEnv(gym.Env):
+class P2OSEnv(TaskEnv):
     """A paper behaviour on a P2OS robot; see the module docstring.
 
     Args:
-        task: ``goal_seeking``, ``obstacle_avoidance`` or ``fused``.
+        task: ``goal_seeking``, ``obstacle_avoidance`` or ``fused`` (default ``fused``).
         port: the robot's pyserial URL (device path or ``socket://host:port``).
         goal: (x m, y m) in the odometry frame of each episode; required by the goal tasks
             (here or in ``reset(options={"goal": ...})``).
@@ -81,24 +95,44 @@ class P2OSEnv(gym.Env):
         robot_params: override of the conversion factors (see ``params.params_for``).
         max_trans_mm_s, max_rot_deg_s: velocity clamp (mm/s, deg/s).
         link_kwargs: further :class:`~facl_nav.p2os.link.P2OSLink` arguments.
+        render_mode: must be None (watch the robot).
+        version: the task's reward version, 0 (the paper's) or 1 (the project's reading).
+        close_radius, avoidance_horizon, success_reward, collision_reward,
+            goal_reward_mode: the reward options, as in the simulated env.
+        task_config: a :class:`~facl_nav.envs.task_config.TaskConfig` or its dict (a saved
+            model's :attr:`~facl_nav.agents.facl.FACL.task_config`), instead of the task
+            arguments; a task argument given beside it must agree with it (else
+            :class:`~facl_nav.envs.task_config.TaskConfigError`).
+
+    The task arguments not given take the defaults of ``version``
+    (:data:`facl_nav.envs.task_config.VERSION_DEFAULTS`).
     """
 
     metadata = {"render_modes": [], "render_fps": int(round(1 / pioneer.CONTROL_PERIOD))}
+    reset_option_keys = _RESET_OPTIONS
 
     def __init__(
         self,
-        task: str = "fused",
+        task: str = VERSION_DEFAULT,
         port: str | None = None,
         goal: Sequence[float] | None = None,
-        action_type: str = "continuous",
-        include_raw_sonar: bool = False,
-        goal_radius: float = GOAL_RADIUS,
+        action_type: str = VERSION_DEFAULT,
+        include_raw_sonar: bool = VERSION_DEFAULT,
+        goal_radius: float = VERSION_DEFAULT,
         baud: int = DEFAULT_BAUD,
         robot_params: ParamsOverride = None,
         max_trans_mm_s: float = pioneer.MAX_TRANS_VEL_MM_S,
         max_rot_deg_s: float = pioneer.MAX_ROT_VEL_DEG_S,
         link_kwargs: Mapping[str, Any] | None = None,
         render_mode: str | None = None,
+        *,
+        version: int = VERSION_DEFAULT,
+        close_radius: float | None = VERSION_DEFAULT,
+        avoidance_horizon: float | None = VERSION_DEFAULT,
+        success_reward: float = VERSION_DEFAULT,
+        collision_reward: float = VERSION_DEFAULT,
+        goal_reward_mode: str = VERSION_DEFAULT,
+        task_config: TaskConfig | Mapping[str, Any] | None = None,
     ) -> None:
         if render_mode is not None:
             raise ValueError("the P2OS env has no render modes: watch the robot")
@@ -107,18 +141,24 @@ class P2OSEnv(gym.Env):
                 "port is required: a device path such as /dev/ttyUSB0 or a URL such as "
                 "socket://127.0.0.1:8101"
             )
-        self.task = make_task(
-            task,
-            action_type=action_type,
-            include_raw_sonar=include_raw_sonar,
-            goal_radius=goal_radius,
+        super().__init__(
+            resolve_task_config(
+                task_config,
+                task=task,
+                version=version,
+                action_type=action_type,
+                include_raw_sonar=include_raw_sonar,
+                goal_radius=goal_radius,
+                close_radius=close_radius,
+                avoidance_horizon=avoidance_horizon,
+                success_reward=success_reward,
+                collision_reward=collision_reward,
+                goal_reward_mode=goal_reward_mode,
+            )
         )
-        self.observation_space = self.task.observation_space
-        self.action_space = self.task.action_space
         self.render_mode = None
         self.port = port
         self.default_goal = None if goal is None else _goal_tuple(goal)
-        self.goal: np.ndarray | None = None
         self.link = P2OSLink(
             port,
             baud=baud,
@@ -130,10 +170,10 @@ class P2OSEnv(gym.Env):
         self._state: LinkState | None = None
         self._closed = False
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ body hooks
 
     @staticmethod
-    def _reading(state: LinkState) -> Reading:
+    def _reading_of(state: LinkState) -> Reading:
         return Reading(
             sonar=np.array(state.sonar, dtype=np.float64),
             pose=np.array(state.pose, dtype=np.float64),
@@ -148,13 +188,8 @@ class P2OSEnv(gym.Env):
             state = self.link.wait_sip(after=state.seq)
         return state
 
-    # ------------------------------------------------------------------ gym API
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        options = reset_options(options, _RESET_OPTIONS)
+    def _start_episode(self, options: dict[str, Any]) -> tuple[Reading, np.ndarray | None]:
+        """Check the goal, connect (first reset), halt, zero the odometry, read."""
         goal = _goal_tuple(options["goal"]) if "goal" in options else self.default_goal
         if goal is None and self.task.uses_goal:
             raise ValueError(
@@ -163,36 +198,30 @@ class P2OSEnv(gym.Env):
             )
         if self._closed:
             raise RuntimeError("this P2OS env was closed; make a new one")
-        try:
-            if not self.link.is_open:
-                self.link.open()
-            self.link.halt()
-            self._state = self.link.reset_odometry()
-            self.goal = None if goal is None else np.array(goal, dtype=np.float64)
-            reading = self._reading(self._state)
-            obs = self.task.reset(reading, self.goal)
-            return obs, self.task.info(reading, Command(0.0, 0.0), False, {})
-        except BaseException:
-            self.close()
-            raise
+        if not self.link.is_open:
+            self.link.open()
+        self.link.halt()
+        self._state = self.link.reset_odometry()
+        return self._reading_of(self._state), (
+            None if goal is None else np.array(goal, dtype=np.float64)
+        )
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if self._state is None:
-            raise RuntimeError("call reset() before step()")
-        try:
-            decoded = self.task.decode_action(action)
-            trans, rot = self.link.set_velocity(decoded.trans_mm_s, decoded.rot_deg_s)
-            command = Command(float(rot), float(trans))
-            self._state = self._next_state()
-            reading = self._reading(self._state)
-            result = self.task.step(reading, command)
-            if result.terminated:
-                self.link.halt()
-            info = self.task.info(reading, command, result.is_success, result.reward_terms)
-            return result.observation, result.reward, result.terminated, False, info
-        except BaseException:
-            self.close()
-            raise
+    def _execute(self, command: Command) -> tuple[Command, Reading]:
+        """Send the command clamped to the safe limits, wait for the next SIP; the reward
+        judges the command as sent."""
+        trans, rot = self.link.set_velocity(command.trans_mm_s, command.rot_deg_s)
+        self._state = self._next_state()
+        return Command(float(rot), float(trans)), self._reading_of(self._state)
+
+    def _on_terminated(self) -> None:
+        """Halt the robot (STOP, VEL 0, RVEL 0)."""
+        self.link.halt()
+
+    def _on_error(self) -> None:
+        """Stop, disable the motors and close the link before the exception leaves."""
+        self.close()
+
+    # ------------------------------------------------------------------ gym API
 
     def close(self) -> None:
         """Stop the robot, disable its motors and close the connection (idempotent)."""
