@@ -2,10 +2,14 @@
 
 Importing the package registers the Gymnasium env ids (idempotently):
 
-- ``facl_nav/GoalSeeking-v0``
-- ``facl_nav/ObstacleAvoidance-v0``
-- ``facl_nav/FusedNavigation-v0``
-- ``facl_nav/P2OS-v0`` (a physical Pioneer, or the emulator, over P2OS)
+- ``facl_nav/GoalSeeking-v0``, ``facl_nav/ObstacleAvoidance-v0``,
+  ``facl_nav/FusedNavigation-v0``: the paper's three behaviours with its rewards to the
+  letter;
+- ``facl_nav/GoalSeeking-v1``, ``facl_nav/ObstacleAvoidance-v1``,
+  ``facl_nav/FusedNavigation-v1``: the same with the project's reading of the rewards
+  (``version=1``; defaults in :data:`facl_nav.envs.task_config.VERSION_DEFAULTS`);
+- ``facl_nav/P2OS-v0`` (a physical Pioneer, or the emulator, over P2OS): any behaviour and
+  version, by ``task=``, ``version=`` or ``task_config=``.
 """
 
 from __future__ import annotations

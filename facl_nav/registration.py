@@ -1,6 +1,13 @@
-"""Registration of the Gymnasium env ids; safe to call any number of times."""
+"""Registration of the Gymnasium env ids; safe to call any number of times.
+
+Version 0 of a behaviour is the paper's reward and version 1 the project's reading: v0 is
+not out of date. Gymnasium warns ("The environment ... is out of date") whenever an id has a
+higher version, so :func:`register_envs` silences that one warning for facl-nav's v0 ids.
+"""
 
 from __future__ import annotations
+
+import warnings
 
 import gymnasium as gym
 
@@ -23,6 +30,22 @@ ENV_SPECS: dict[str, tuple[str, int | None, dict]] = {
         1000,
         {"task": "fused"},
     ),
+    # v1: the project's reading of the rewards (DESIGN.md section 4b); everything else as v0.
+    "facl_nav/GoalSeeking-v1": (
+        "facl_nav.envs.nav_env:NavEnv",
+        1000,
+        {"task": "goal_seeking", "version": 1},
+    ),
+    "facl_nav/ObstacleAvoidance-v1": (
+        "facl_nav.envs.nav_env:NavEnv",
+        1000,
+        {"task": "obstacle_avoidance", "version": 1},
+    ),
+    "facl_nav/FusedNavigation-v1": (
+        "facl_nav.envs.nav_env:NavEnv",
+        1000,
+        {"task": "fused", "version": 1},
+    ),
     "facl_nav/P2OS-v0": (
         "facl_nav.p2os.env:P2OSEnv",
         None,
@@ -33,6 +56,11 @@ ENV_SPECS: dict[str, tuple[str, int | None, dict]] = {
 
 def register_envs() -> None:
     """Register every facl-nav env id that is not registered yet."""
+    warnings.filterwarnings(
+        "ignore",
+        message=r".*The environment facl_nav/\w+-v0 is out of date",
+        category=DeprecationWarning,
+    )
     for env_id, (entry_point, max_steps, kwargs) in ENV_SPECS.items():
         if env_id in gym.registry:
             continue

@@ -57,10 +57,13 @@ def test_make_with_module_prefix_in_a_spawned_process(env_id):
 @pytest.mark.parametrize("env_id", IDS)
 def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id, action_type):
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    # made outside the error filter: gymnasium's make warns that a v0 id "is out of date"
+    # once a v1 exists, and the v0 ids are the paper's, not out of date (registration.py)
+    envs = [gym.make(env_id, action_type=action_type).unwrapped for _ in range(2)]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        gym_check_env(gym.make(env_id, action_type=action_type).unwrapped, skip_render_check=True)
-        sb3_checker.check_env(gym.make(env_id, action_type=action_type).unwrapped, warn=True)
+        gym_check_env(envs[0], skip_render_check=True)
+        sb3_checker.check_env(envs[1], warn=True)
 
 
 @pytest.mark.parametrize("env_id", IDS)

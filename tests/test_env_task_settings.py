@@ -3,16 +3,20 @@ the shared loop of :class:`facl_nav.envs.base.TaskEnv`."""
 
 from __future__ import annotations
 
+import copy
 import math
 import pickle
 import time
+import warnings
 from collections.abc import Iterator
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
 
-import facl_nav  # noqa: F401 - registers the env ids
+import facl_nav
+from facl_nav.bench.metrics import GOAL_DIRECTED_ENV_IDS, GOAL_FREE_ENV_IDS, is_goal_directed
 from facl_nav.envs.base import TaskEnv
 from facl_nav.envs.nav_env import NavEnv
 from facl_nav.envs.task_config import TaskConfig, TaskConfigError
@@ -20,6 +24,11 @@ from facl_nav.envs.tasks import Command, Reading, make_task
 from facl_nav.p2os.emulator import P2OSEmulator, RobotModel
 from facl_nav.p2os.env import P2OSEnv
 
+V1_IDS = {
+    "facl_nav/GoalSeeking-v1": "goal_seeking",
+    "facl_nav/ObstacleAvoidance-v1": "obstacle_avoidance",
+    "facl_nav/FusedNavigation-v1": "fused",
+}
 STOP_SEQUENCE = [("STOP", None), ("VEL", 0), ("RVEL", 0), ("ENABLE", 0), ("CLOSE", None)]
 
 
@@ -33,6 +42,73 @@ def emulator() -> Iterator[P2OSEmulator]:
 
 def commands(emu: P2OSEmulator) -> list[tuple[str, object]]:
     return [c for c in emu.model.commands() if c[0] != "PULSE"]
+
+
+@pytest.mark.parametrize("env_id", sorted(V1_IDS))
+def test_v1_ids_have_the_v1_config_and_the_v0_spec(env_id: str) -> None:
+    env = gym.make(env_id)
+    v0 = gym.make(env_id.replace("-v1", "-v0"))
+    assert env.unwrapped.task_config == TaskConfig.make(V1_IDS[env_id], 1)
+    assert v0.unwrapped.task_config == TaskConfig.make(V1_IDS[env_id], 0)
+    assert env.spec.max_episode_steps == v0.spec.max_episode_steps == 1000
+    assert env.spec.entry_point == v0.spec.entry_point
+    assert env.observation_space == v0.observation_space and env.action_space == v0.action_space
+    # same seed, same actions: the same world (only the reward may differ)
+    o1, _ = env.reset(seed=4)
+    o0, _ = v0.reset(seed=4)
+    assert np.array_equal(o0, o1)
+    env.action_space.seed(0)
+    for _ in range(20):
+        action = env.action_space.sample()
+        a, b = env.step(action), v0.step(action)
+        assert np.array_equal(a[0], b[0]) and a[2:4] == b[2:4]
+        if a[2]:
+            break
+
+
+def test_v0_ids_are_not_reported_out_of_date() -> None:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        facl_nav.register_envs()  # idempotent; (re)installs its one filter in front
+        for env_id in V1_IDS:
+            gym.make(env_id.replace("-v1", "-v0"))
+    assert not [w for w in caught if "out of date" in str(w.message)]
+
+
+@pytest.mark.parametrize("action_type", ["continuous", "discrete"])
+@pytest.mark.parametrize("env_id", sorted(V1_IDS))
+def test_v1_ids_pass_the_gymnasium_and_sb3_checkers(env_id: str, action_type: str) -> None:
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check_env(gym.make(env_id, action_type=action_type).unwrapped, skip_render_check=True)
+        sb3_checker.check_env(gym.make(env_id, action_type=action_type).unwrapped, warn=True)
+
+
+@pytest.mark.parametrize("env_id", sorted(V1_IDS))
+def test_v1_ids_pickle_and_deepcopy_mid_episode(env_id: str) -> None:
+    env = gym.make(env_id)
+    env.reset(seed=7)
+    env.action_space.seed(7)
+    for _ in range(3):
+        env.step(env.action_space.sample())
+    for clone in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+        assert clone.unwrapped.task_config == TaskConfig.make(V1_IDS[env_id], 1)
+        action = env.action_space.sample()
+        a = copy.deepcopy(env).step(action)
+        b = clone.step(action)
+        assert np.array_equal(a[0], b[0]) and a[1:4] == b[1:4]
+
+
+def test_goal_directed_is_decided_by_the_task_for_every_version() -> None:
+    assert "facl_nav/ObstacleAvoidance-v1" in GOAL_FREE_ENV_IDS
+    assert {"facl_nav/GoalSeeking-v1", "facl_nav/FusedNavigation-v1"} <= GOAL_DIRECTED_ENV_IDS
+    for env_id, name in V1_IDS.items():
+        env = gym.make(env_id)
+        assert is_goal_directed(env_id, env) == (name != "obstacle_avoidance")
+        assert is_goal_directed(None, env) == (name != "obstacle_avoidance")  # from the task
+    # the task wins over the id (here an avoidance task behind a goal-directed id)
+    assert not is_goal_directed("facl_nav/FusedNavigation-v1", NavEnv(task="obstacle_avoidance"))
 
 
 def test_both_bodies_are_task_envs() -> None:

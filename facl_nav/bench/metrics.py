@@ -39,11 +39,18 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.envs.pioneer import CONTROL_PERIOD
+from facl_nav.registration import ENV_SPECS
 
-#: Env ids of tasks that have no goal (success means surviving to the time limit).
-GOAL_FREE_ENV_IDS = frozenset({"facl_nav/ObstacleAvoidance-v0"})
-#: Env ids of tasks that end at a goal.
-GOAL_DIRECTED_ENV_IDS = frozenset({"facl_nav/GoalSeeking-v0", "facl_nav/FusedNavigation-v0"})
+#: Registered env ids of tasks that have no goal (success means surviving to the time
+#: limit) and of tasks that end at a goal, every version; read from the registration table.
+GOAL_FREE_ENV_IDS = frozenset(
+    env_id for env_id, (_, _, kw) in ENV_SPECS.items() if kw.get("task") == "obstacle_avoidance"
+)
+GOAL_DIRECTED_ENV_IDS = frozenset(
+    env_id
+    for env_id, (_, _, kw) in ENV_SPECS.items()
+    if kw.get("task") in ("goal_seeking", "fused")
+)
 
 #: Every metric an evaluation reports, with its unit, in report order.
 METRICS: dict[str, str] = {
@@ -102,14 +109,16 @@ def default_shortest_path_fn() -> ShortestPathFn:
 def is_goal_directed(env_id: str | None, env: gym.Env) -> bool:
     """Whether episodes of this env end at a goal (so time to goal and SPL are defined).
 
-    Known ids are looked up; otherwise ``env.unwrapped.task.uses_goal`` (facl-nav's
-    ``NavEnv``) decides, else ``env.unwrapped.goal_directed``, else True.
+    The env's task decides (``env.unwrapped.task.uses_goal``: any facl-nav env, any
+    version, either body); otherwise a registered id is looked up
+    (:data:`GOAL_DIRECTED_ENV_IDS`, :data:`GOAL_FREE_ENV_IDS`), else
+    ``env.unwrapped.goal_directed``, else True.
     """
-    if env_id in GOAL_DIRECTED_ENV_IDS:
-        return True
-    if env_id in GOAL_FREE_ENV_IDS:
-        return False
     flag = getattr(getattr(env.unwrapped, "task", None), "uses_goal", None)
+    if flag is None and env_id in GOAL_DIRECTED_ENV_IDS:
+        return True
+    if flag is None and env_id in GOAL_FREE_ENV_IDS:
+        return False
     if flag is None:
         flag = getattr(env.unwrapped, "goal_directed", None)
     return True if flag is None else bool(flag)
