@@ -8,7 +8,9 @@
 * ``trajectories.png``: paths during training (top row) and after it (bottom row, the
   greedy policy on held-out episodes), as in the paper's figures 4, 7, 9 and 10;
 * ``memberships.png``: the fuzzy partitions of the inputs;
-* ``summary.json``: the command, parameters, timing and the after-training evaluation.
+* ``summary.json``: the command, parameters, timing, the task's settings (``task_config``,
+  :class:`facl_nav.envs.task_config.TaskConfig` as a dict) and the after-training
+  evaluation.
 
 ``--agent ppo|dqn|a2c|sac`` trains a Stable-Baselines3 model instead, with the project's
 hyperparameter table and action variant (:mod:`facl_nav.agents.baselines`), and writes
@@ -17,7 +19,9 @@ hyperparameter table and action variant (:mod:`facl_nav.agents.baselines`), and 
 
 ``eval`` runs a saved model (``model.npz`` for FACL, ``model.zip`` for SB3) for K episodes
 (``env.reset(seed=seed + k)``) and reports the success, collision and timeout rates and the
-mean time to goal.
+mean time to goal. A FACL model is evaluated on its own env id with the task settings it
+learned (its saved ``task_config``) unless ``--env`` names another id, whose task must then
+be the same (else an error names the fields that differ).
 """
 
 from __future__ import annotations
@@ -203,6 +207,7 @@ def _finish_training(
         "command": " ".join(["facl-nav", *sys.argv[1:]]) if sys.argv else "",
         "env": args.env,
         "env_kwargs": env_kwargs,
+        "task_config": eval_env.unwrapped.task_config.to_dict(),
         "agent": args.agent,
         "steps": args.steps,
         "seed": args.seed,
@@ -386,6 +391,7 @@ def _eval_rule(args: argparse.Namespace) -> int:
 def eval_command(args: argparse.Namespace) -> int:
     """``facl-nav eval``: see the module docstring."""
     from facl_nav.agents.facl import FACL, FACLFileError
+    from facl_nav.envs.task_config import TaskConfigError
 
     if args.episodes < 1:
         raise SystemExit("facl-nav eval: --episodes must be >= 1")
@@ -402,9 +408,16 @@ def eval_command(args: argparse.Namespace) -> int:
     env_id = args.env or agent.env_id
     if env_id is None:
         raise SystemExit("facl-nav eval: the model does not name its env; pass --env")
-    env = _make_env(env_id, _env_kwargs(args))
+    kwargs = _env_kwargs(args)
+    if env_id == agent.env_id:  # the model's own env: with the task settings it learned
+        kwargs.setdefault("task_config", agent.task_config)
     try:
+        env = _make_env(env_id, kwargs)
         agent.set_env(env)
     except FACLFileError as exc:
         raise SystemExit(f"facl-nav eval: {exc}") from None
+    except TaskConfigError as exc:  # --env-kwargs against the model's task
+        raise SystemExit(
+            f"facl-nav eval: {args.model} learned the task {agent.task_config.label}; {exc}"
+        ) from None
     return _evaluate_and_report(args, agent, env, env_id)

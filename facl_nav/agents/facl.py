@@ -63,8 +63,11 @@ from numba import njit
 
 from facl_nav.agents.fis import GridFIS, fire_kernel, make_fis
 
-#: Version of the saved-model format.
-FORMAT_VERSION = 1
+#: Version of the saved-model format: 2 adds the task's settings (``task_config``) and the
+#: env id's version to the header; format 1 files are still read (see :meth:`FACL.load`).
+FORMAT_VERSION = 2
+#: The model formats :meth:`FACL.load` reads.
+READABLE_FORMATS = (1, 2)
 #: Number of elections after which the directed-exploration term (24) is taken as 0.
 DIRECTED_HORIZON = 64
 #: Exploration vectors drawn per refill of the psi stream (about this many numbers).
@@ -561,6 +564,9 @@ class FACL:
         **params: any :class:`FACLParams` field, overriding the preset (unknown: TypeError).
 
     Attributes:
+        task_config: the :class:`~facl_nav.envs.task_config.TaskConfig` of the env's task,
+            saved with the model; :meth:`load` and :meth:`set_env` accept only an env of
+            the same task config.
         num_timesteps: environment steps learned from so far.
         episodes: one dict per finished training episode: ``r`` return, ``l`` length,
             ``t`` num_timesteps at its end, ``is_success``, ``collision``.
@@ -588,6 +594,9 @@ class FACL:
         params: dict[str, Any],
     ) -> None:
         self.task_name: str = spec["task"]
+        #: The settings of the task the model learns (or learned): behaviour, version,
+        #: observation layout, reward options (:class:`~facl_nav.envs.task_config.TaskConfig`).
+        self.task_config = spec["task_config"]
         self.env_id: str | None = spec["env_id"]
         self.observation_names: tuple[str, ...] = tuple(spec["observation_names"])
         self.params = preset(self.task_name, **params)
@@ -643,9 +652,11 @@ class FACL:
         return self.env
 
     def set_env(self, env: gym.Env) -> None:
-        """Use another env of the same behaviour and observation layout."""
+        """Use another env (either body) of the same task: its ``task_config`` must equal
+        the agent's (behaviour, version, observation layout, reward options), else
+        :class:`FACLFileError` names the fields that differ."""
         spec = _env_spec(env)
-        _check_compatible(spec, self.task_name, self.observation_names, "this agent")
+        _check_compatible(spec, self.task_config, self.observation_names, "this agent")
         self.env = env
         self._env_seeded = False
         self._in_episode = False
@@ -846,7 +857,9 @@ class FACL:
             "format": "facl-nav FACL model",
             "format_version": FORMAT_VERSION,
             "task": self.task_name,
+            "task_config": self.task_config.to_dict(),
             "env_id": self.env_id,
+            "env_version": _id_version(self.env_id),
             "observation_names": list(self.observation_names),
             "rotations": list(self.rotations),
             "translations": None if self.translations is None else list(self.translations),
@@ -864,7 +877,9 @@ class FACL:
 
     def save(self, path: str | Path) -> Path:
         """Save to ``path`` (``.npz`` appended if missing): numpy arrays and a JSON header,
-        no pickle. Returns the path written."""
+        no pickle. The header carries the task's settings (``task_config``, the dict of
+        :attr:`task_config`), the env id and its version, so that :meth:`load` and
+        ``facl-nav run`` rebuild the task the policy learned. Returns the path written."""
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
@@ -878,11 +893,20 @@ class FACL:
 
     @classmethod
     def load(cls, path: str | Path, env: gym.Env | None = None, **kwargs: Any) -> FACL:
-        """Load a model saved by :meth:`save`; ``env`` (optional) must be of the same
-        behaviour and observation layout. ``kwargs`` may only be ``fast``.
+        """Load a model saved by :meth:`save`, with its :attr:`task_config`. ``env``
+        (optional, either body) must have the same task config (behaviour, version,
+        observation layout, reward options). ``kwargs`` may only be ``fast``.
+
+        A format-1 file (saved before the header carried the task's settings) is read as
+        the version-0 task of its behaviour with the observation layout its header names
+        (``include_raw_sonar`` if it has the raw sonars) and every other option at its
+        version-0 default: what ``gym.make`` of its v0 id gave. A format-1 model trained
+        with reward options passed to ``gym.make`` therefore loads as the paper's task. An
+        option added to :class:`~facl_nav.envs.task_config.TaskConfig` after a file was
+        saved takes its paper value (the behaviour before the option existed).
 
         Raises :class:`FACLFileError` for a missing, corrupt or foreign file, or an env
-        the model was not made for.
+        whose task config differs from the model's (the message names the fields).
         """
         unknown = set(kwargs) - {"fast"}
         if unknown:
@@ -900,15 +924,17 @@ class FACL:
             raise FACLFileError(f"{path} is not a readable FACL model: {exc}") from exc
         if not isinstance(meta, dict) or meta.get("format") != "facl-nav FACL model":
             raise FACLFileError(f"{path} is not a FACL model file")
-        if meta.get("format_version") != FORMAT_VERSION:
+        if meta.get("format_version") not in READABLE_FORMATS:
             raise FACLFileError(
                 f"{path} has model format {meta.get('format_version')};"
-                f" this version reads {FORMAT_VERSION}"
+                f" this version reads {READABLE_FORMATS}"
             )
+        config = _saved_task_config(meta, path)
         if env is not None:
-            _check_compatible(_env_spec(env), meta["task"], meta["observation_names"], str(path))
+            _check_compatible(_env_spec(env), config, meta["observation_names"], str(path))
         spec = {
             "task": meta["task"],
+            "task_config": config,
             "env_id": meta["env_id"],
             "observation_names": meta["observation_names"],
             "rotations": meta["rotations"],
@@ -989,6 +1015,7 @@ def _env_spec(env: gym.Env | None) -> dict[str, Any]:
     spec = getattr(env, "spec", None) or getattr(env.unwrapped, "spec", None)
     return {
         "task": task.name,
+        "task_config": task.config,
         "env_id": getattr(spec, "id", None),
         "observation_names": names,
         "rotations": task.rotations_deg_s,
@@ -996,12 +1023,51 @@ def _env_spec(env: gym.Env | None) -> dict[str, Any]:
     }
 
 
-def _check_compatible(spec: dict[str, Any], task: str, names: Any, what: str) -> None:
-    if spec["task"] != task or tuple(spec["observation_names"]) != tuple(names):
+def _check_compatible(spec: dict[str, Any], config: Any, names: Any, what: str) -> None:
+    """FACLFileError unless the env's task config (and observation) is the model's."""
+    env_config = spec["task_config"]
+    differ = config.differences(env_config)
+    if differ or tuple(spec["observation_names"]) != tuple(names):
+        parts = [f"{'task' if k == 'name' else k} (model {a!r}, env {b!r})" for k, (a, b) in
+                 differ.items()]  # fmt: skip
+        if tuple(spec["observation_names"]) != tuple(names):
+            parts.append(f"observation (model {tuple(names)}, env"
+                         f" {tuple(spec['observation_names'])})")  # fmt: skip
         raise FACLFileError(
-            f"{what} was made for the {task!r} behaviour with observation {tuple(names)};"
-            f" the env is {spec['task']!r} with {tuple(spec['observation_names'])}"
+            f"{what} was made for the task {config.label}; the env's task is"
+            f" {env_config.label}: they differ in {', '.join(parts)}. Make the env with"
+            " task_config=<the model's task_config>"
         )
+
+
+def _saved_task_config(meta: dict[str, Any], path: Path) -> Any:
+    """The task config of a model header (format 1: its v0 task, see :meth:`FACL.load`)."""
+    from facl_nav.envs.task_config import TaskConfig, TaskConfigError
+
+    names = meta.get("observation_names", [])
+    try:
+        if meta["format_version"] == 1:
+            return TaskConfig.make(meta["task"], 0, include_raw_sonar="sonar0" in names)
+        config = TaskConfig.from_dict(meta["task_config"], missing="paper")
+    except (KeyError, TypeError, TaskConfigError) as exc:
+        raise FACLFileError(f"{path} has no valid task settings: {exc}") from exc
+    if config.name != meta.get("task"):
+        raise FACLFileError(
+            f"{path}: its task config is {config.name!r} but its task is {meta.get('task')!r}"
+        )
+    return config
+
+
+def _id_version(env_id: str | None) -> int | None:
+    """The version of a registered env id (``facl_nav/X-v1`` -> 1), None without one."""
+    if env_id is None:
+        return None
+    from gymnasium.envs.registration import parse_env_id
+
+    try:
+        return parse_env_id(env_id)[2]
+    except gym.error.Error:
+        return None
 
 
 def replace_params(params: FACLParams, **changes: Any) -> FACLParams:

@@ -2,7 +2,11 @@
 
 ``p2os-sim`` serves the P2OS emulator (a pymunk-backed P2-DX) on a TCP port or a
 pseudo-terminal, until Ctrl-C / SIGTERM or ``--duration`` seconds. ``run`` drives a trained
-FACL policy on a robot (a device path) or on the emulator (``socket://host:port``).
+FACL policy on a robot (a device path) or on the emulator (``socket://host:port``), in the
+task the model learned: the P2OS env is made from the model's saved task settings
+(:attr:`facl_nav.agents.facl.FACL.task_config`: behaviour, version, observation layout,
+reward options). ``--task``, ``--version`` and the task options in ``--env-kwargs`` only
+check it: one that differs from the model's is an error, before anything connects.
 """
 
 from __future__ import annotations
@@ -42,6 +46,16 @@ def _rate(text: str) -> float:
     value = float(text)
     if not 0.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError(f"a rate is in [0, 1], got {text}")
+    return value
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not valid JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("expected a JSON object, e.g. '{\"goal_radius\": 0.5}'")
     return value
 
 
@@ -115,6 +129,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     run.add_argument(
         "--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal (m) in the start frame"
+    )
+    run.add_argument(
+        "--task",
+        default=None,
+        help="the behaviour you expect the model to have (an error if it has another)",
+    )
+    run.add_argument(
+        "--version",
+        type=int,
+        default=None,
+        help="the task version you expect the model to have (an error if it has another)",
+    )
+    run.add_argument(
+        "--env-kwargs",
+        type=_json_object,
+        default=None,
+        help="JSON of further P2OS env kwargs; task options must agree with the model's",
     )
     run.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="serial speed (bits/s)")
     run.add_argument("--steps", type=int, default=600, help="step limit per episode")
@@ -207,6 +238,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     import facl_nav  # noqa: F401 - registers the env ids
     from facl_nav.agents.facl import FACL, FACLFileError
+    from facl_nav.envs.task_config import TaskConfigError
     from facl_nav.p2os.link import P2OSError
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
@@ -218,28 +250,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except FACLFileError as exc:
         print(f"facl-nav run: {exc}", file=sys.stderr)
         return 2
-    task = model.task_name
-    uses_goal = "theta_rb" in model.observation_names
-    if uses_goal and args.goal is None:
-        print(f"facl-nav run: the {task} model needs --goal X Y", file=sys.stderr)
+    config = model.task_config
+    if config.uses_goal and args.goal is None:
+        print(f"facl-nav run: the {config.name} model needs --goal X Y", file=sys.stderr)
         return 2
-    env = None
-    summaries: list[dict[str, Any]] = []
-    try:
+    kwargs: dict[str, Any] = dict(args.env_kwargs or {})
+    for key in ("task_config", "port", "goal", "max_episode_steps"):
+        if key in kwargs:
+            print(f"facl-nav run: --env-kwargs may not set {key!r}", file=sys.stderr)
+            return 2
+    if args.task is not None:
+        kwargs["task"] = args.task
+    if args.version is not None:
+        kwargs["version"] = args.version
+    try:  # the model's task exactly; nothing connects before the first reset
         env = gym.make(
             "facl_nav/P2OS-v0",
-            task=task,
+            task_config=config,
             port=args.port,
             goal=tuple(args.goal) if args.goal else None,
-            action_type="continuous",
-            include_raw_sonar="sonar0" in model.observation_names,
             baud=args.baud,
             robot_params=args.robot_params,
             max_trans_mm_s=args.max_trans,
             max_rot_deg_s=args.max_rot,
             max_episode_steps=args.steps,
+            **kwargs,
         )
-        model = FACL.load(args.model, env=env)  # checks that the model fits this env
+    except (TaskConfigError, TypeError) as exc:
+        print(f"facl-nav run: {args.model} learned the task {config.label}; {exc}", file=sys.stderr)
+        return 2
+    if not args.quiet:
+        print(f"{model!r}: task {config.label}", flush=True)
+    summaries: list[dict[str, Any]] = []
+    try:
+        model.set_env(env)  # the same task config, checked once more
         for episode in range(args.episodes):
             obs, info = env.reset()
             total, steps = 0.0, 0
@@ -274,7 +318,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"facl-nav run: {exc} (the robot was stopped)", file=sys.stderr)
         return 1
     finally:
-        if env is not None:
-            env.close()
-    print(json.dumps({"summary": summaries}), flush=True)
+        env.close()
+    print(json.dumps({"summary": summaries, "task_config": config.to_dict()}), flush=True)
     return 0 if all(s["is_success"] for s in summaries) else 3
