@@ -229,7 +229,7 @@ def test_p2os_env_with_version_1_and_reward_options(emulator: P2OSEmulator) -> N
 
 @pytest.mark.timeout(60)
 def test_p2os_env_takes_a_task_config_and_refuses_conflicts(emulator: P2OSEmulator) -> None:
-    cfg = TaskConfig.make("goal_seeking", 1, include_raw_sonar=True)
+    cfg = TaskConfig.make("goal_seeking", 1, include_raw_sonar=True, success_reward=4.0)
     env = gym.make("facl_nav/P2OS-v0", task_config=cfg.to_dict(), port=emulator.url, goal=(1, 0))
     try:
         assert env.unwrapped.task_config == cfg

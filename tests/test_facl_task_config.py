@@ -52,23 +52,28 @@ def test_the_header_carries_the_task_config_the_env_id_and_its_version(tmp_path:
 
 
 def test_load_and_set_env_refuse_another_task_naming_the_fields(tmp_path: Path) -> None:
-    path = FACL(gym.make(GOAL_V1), seed=0).save(tmp_path / "g.npz")
+    path = FACL(gym.make(GOAL_V1, success_reward=3.0, collision_reward=0.0), seed=0).save(
+        tmp_path / "g.npz"
+    )
     with pytest.raises(FACLFileError) as err:
         FACL.load(path, env=gym.make("facl_nav/GoalSeeking-v0"))
     message = str(err.value)
     assert "goal_seeking v1" in message and "version (model 1, env 0)" in message
-    assert "success_reward (model 10.0, env 0.0)" in message
-    with pytest.raises(FACLFileError, match=r"collision_reward \(model 0.0, env -1.0\)$|-1.0"):
-        FACL.load(path, env=gym.make(GOAL_V1, collision_reward=-1.0))
+    assert "success_reward (model 3.0, env 0.0)" in message
+    assert "collision_reward" not in message  # it agrees
+    with pytest.raises(FACLFileError, match=r"collision_reward \(model 0.0, env -1.0\)"):
+        FACL.load(path, env=gym.make(GOAL_V1, success_reward=3.0, collision_reward=-1.0))
+    again = {"success_reward": 3.0, "collision_reward": 0.0}
+    FACL.load(path, env=gym.make(GOAL_V1, **again))  # the same task loads
     with pytest.raises(FACLFileError, match="include_raw_sonar"):
-        FACL.load(path, env=gym.make(GOAL_V1, include_raw_sonar=True))
+        FACL.load(path, env=gym.make(GOAL_V1, include_raw_sonar=True, **again))
     with pytest.raises(FACLFileError, match="task .*'goal_seeking', env 'fused'"):
         FACL.load(path, env=gym.make("facl_nav/FusedNavigation-v1"))
     agent = FACL.load(path)
     with pytest.raises(FACLFileError, match="goal_radius"):
-        agent.set_env(gym.make(GOAL_V1, goal_radius=0.5))
+        agent.set_env(gym.make(GOAL_V1, goal_radius=0.5, **again))
     assert agent.env is None  # a refused env is not kept
-    agent.set_env(gym.make("facl_nav/GoalSeeking-v0", version=1))  # same task, other id
+    agent.set_env(gym.make("facl_nav/GoalSeeking-v0", version=1, **again))  # other id
     assert agent.env is not None
 
 
@@ -89,7 +94,7 @@ def test_format_1_files_load_as_the_version_0_task(tmp_path: Path) -> None:
 
 
 def test_bad_task_settings_in_a_header_are_refused(tmp_path: Path) -> None:
-    path = FACL(gym.make(GOAL_V1), seed=0).save(tmp_path / "g.npz")
+    path = FACL(gym.make(GOAL_V1, success_reward=3.0), seed=0).save(tmp_path / "g.npz")
 
     def unknown_key(meta: dict) -> None:
         meta["task_config"]["speed"] = 1
@@ -172,8 +177,7 @@ def test_run_rebuilds_the_models_task_on_the_emulator(
     argv = ["run", "--model", str(run_model), "--port", tcp_sim, "--goal", "2.0", "1.0"]
     code = main([*argv, "--task", "goal_seeking", "--version", "1"])
     lines = capsys.readouterr().out.strip().splitlines()
-    assert lines[0].endswith("task goal_seeking v1 (include_raw_sonar=True, goal_radius=0.6,"
-                             " success_reward=7.0)")  # fmt: skip
+    assert "task goal_seeking v1 (" in lines[0] and "goal_radius=0.6" in lines[0]
     record = json.loads(lines[-1])
     assert code == 0
     assert record["task_config"] == TaskConfig.make("goal_seeking", 1, **RUN_TASK).to_dict()

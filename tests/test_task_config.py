@@ -28,6 +28,8 @@ from facl_nav.envs.tasks import (
     make_task,
 )
 
+#: The options a Task took before TaskConfig existed, at the paper's values; fields added
+#: since must keep version 0 as it was, which these tests cannot know.
 PAPER = {
     "action_type": "continuous",
     "include_raw_sonar": False,
@@ -44,8 +46,8 @@ def test_fields_are_the_task_options_plus_name_and_version() -> None:
     import inspect
 
     assert FIELDS[:2] == ("name", "version")
-    # exactly the keyword options a Task took before the config existed
-    assert set(OPTION_FIELDS) == set(PAPER)
+    # the keyword options a Task took before the config existed, and any added since
+    assert set(PAPER) <= set(OPTION_FIELDS) and "name" not in OPTION_FIELDS
     assert VERSIONS == (0, 1)
     assert set(VERSION_DEFAULTS) == {(n, v) for n in TASK_NAMES for v in VERSIONS}
     assert "config" in inspect.signature(Task.__init__).parameters
@@ -54,9 +56,10 @@ def test_fields_are_the_task_options_plus_name_and_version() -> None:
 @pytest.mark.parametrize("name", TASK_NAMES)
 def test_version_0_is_the_paper(name: str) -> None:
     cfg = TaskConfig.make(name)
-    assert cfg.version == 0 and cfg.options() == PAPER and cfg.is_default()
+    assert cfg.version == 0 and cfg.is_default()
+    assert {k: v for k, v in cfg.options().items() if k in PAPER} == PAPER
     assert TaskConfig(name) == cfg == TaskConfig.make(name, version=0)
-    assert VERSION_DEFAULTS[(name, 0)] == PAPER
+    assert cfg.options() == VERSION_DEFAULTS[(name, 0)]
 
 
 def test_version_1_defaults_come_from_the_table() -> None:
@@ -64,7 +67,7 @@ def test_version_1_defaults_come_from_the_table() -> None:
         v1 = TaskConfig.make(name, 1)
         assert v1.options() == VERSION_DEFAULTS[(name, 1)] and v1.is_default()
         assert TaskConfig(name, 1) == v1  # the positional constructor applies them too
-        assert v1.options() != PAPER and v1 != TaskConfig.make(name, 0)
+        assert v1.options() != TaskConfig.make(name, 0).options()
         assert v1.differences(TaskConfig.make(name, 0))["version"] == (1, 0)
     # v1 may change rewards only: the observation and action layout stay the paper's
     for name in TASK_NAMES:
@@ -75,11 +78,15 @@ def test_version_1_defaults_come_from_the_table() -> None:
 
 
 def test_options_given_override_the_version_defaults() -> None:
-    cfg = TaskConfig.make("fused", 1, success_reward=5, avoidance_horizon=None)
-    assert cfg.success_reward == 5.0 and isinstance(cfg.success_reward, float)
+    v1 = VERSION_DEFAULTS[("fused", 1)]
+    cfg = TaskConfig.make("fused", 1, success_reward=123, avoidance_horizon=None)
+    assert cfg.success_reward == 123.0 and isinstance(cfg.success_reward, float)
     assert cfg.avoidance_horizon is None  # None is a value, not "the default"
-    assert cfg.collision_reward == -10.0 and not cfg.is_default()
-    assert cfg.label == "fused v1 (avoidance_horizon=None, success_reward=5.0)"
+    assert cfg.collision_reward == v1["collision_reward"] and not cfg.is_default()
+    expected = ["success_reward=123.0"]
+    if v1["avoidance_horizon"] is not None:
+        expected.insert(0, "avoidance_horizon=None")
+    assert cfg.label == f"fused v1 ({', '.join(expected)})"
     assert TaskConfig.make("fused", 1, success_reward=VERSION_DEFAULT).is_default()
 
 
@@ -141,11 +148,12 @@ def test_from_dict_refuses_unknown_keys_and_fills_missing_ones() -> None:
         TaskConfig.from_dict(["fused"])  # type: ignore[arg-type]
     assert TaskConfig.from_dict({"name": "fused", "version": 1}) == TaskConfig.make("fused", 1)
     # an option missing from a saved dict (written before the option existed): paper value
-    saved = TaskConfig.make("fused", 1).to_dict()
+    saved = TaskConfig.make("fused", 1, avoidance_horizon=0.75, success_reward=3.0).to_dict()
     del saved["avoidance_horizon"]
-    assert TaskConfig.from_dict(saved).avoidance_horizon == 0.6
+    v1 = VERSION_DEFAULTS[("fused", 1)]
+    assert TaskConfig.from_dict(saved).avoidance_horizon == v1["avoidance_horizon"]
     assert TaskConfig.from_dict(saved, missing="paper").avoidance_horizon is None
-    assert TaskConfig.from_dict(saved, missing="paper").success_reward == 10.0
+    assert TaskConfig.from_dict(saved, missing="paper").success_reward == 3.0
 
 
 def test_resolve_task_config_agrees_or_names_the_conflict() -> None:
@@ -153,7 +161,7 @@ def test_resolve_task_config_agrees_or_names_the_conflict() -> None:
     assert resolve_task_config(task="goal_seeking", version=1) == TaskConfig.make("goal_seeking", 1)
     unset = {"success_reward": VERSION_DEFAULT, "version": VERSION_DEFAULT}
     assert resolve_task_config(task="fused", **unset) == TaskConfig.make("fused")
-    cfg = TaskConfig.make("fused", 1, success_reward=5.0)
+    cfg = TaskConfig.make("fused", 1, success_reward=5.0, collision_reward=-10.0)
     assert resolve_task_config(cfg.to_dict()) == cfg
     # the same values (an int for a float included) are no conflict
     assert resolve_task_config(cfg, task="fused", version=1, success_reward=5) == cfg
@@ -168,14 +176,17 @@ def test_resolve_task_config_agrees_or_names_the_conflict() -> None:
 
 
 def test_the_task_is_built_from_the_config() -> None:
-    cfg = TaskConfig.make("fused", 1, include_raw_sonar=True, close_radius=0.8)
+    options = {"success_reward": 2.0, "collision_reward": -3.0, "avoidance_horizon": 0.7,
+               "goal_reward_mode": "rotation"}  # fmt: skip
+    cfg = TaskConfig.make("fused", 1, include_raw_sonar=True, close_radius=0.8, **options)
     task = make_task(cfg)
     assert isinstance(task, FusedNavigation) and task.config is cfg
-    assert (task.success_reward, task.collision_reward) == (10.0, -10.0)
-    assert (task.avoidance_horizon, task.goal_reward_mode) == (0.6, "rotation")
+    assert (task.success_reward, task.collision_reward) == (2.0, -3.0)
+    assert (task.avoidance_horizon, task.goal_reward_mode) == (0.7, "rotation")
     assert task.close_radius == 0.8 and task.observation_space.shape == (14,)
     assert make_task(cfg.to_dict()).config == cfg
-    assert make_task("fused", version=1, include_raw_sonar=True, close_radius=0.8).config == cfg
+    again = make_task("fused", version=1, include_raw_sonar=True, close_radius=0.8, **options)
+    assert again.config == cfg
     assert make_task("goal_seeking").config == TaskConfig.make("goal_seeking")
     assert make_task("goal_seeking").close_radius == GOAL_RADIUS  # None: the success radius
     with pytest.raises(TypeError, match="not both"):
