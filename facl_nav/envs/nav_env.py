@@ -156,6 +156,8 @@ class NavEnv(TaskEnv):
         *,
         close_radius: float | None = VERSION_DEFAULT,
         version: int = VERSION_DEFAULT,
+        avoidance_range: tuple[float, float] | None = VERSION_DEFAULT,
+        goal_first: bool = VERSION_DEFAULT,
         task_config: TaskConfig | Mapping[str, Any] | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -176,6 +178,8 @@ class NavEnv(TaskEnv):
                 success_reward=success_reward,
                 collision_reward=collision_reward,
                 goal_reward_mode=goal_reward_mode,
+                avoidance_range=avoidance_range,
+                goal_first=goal_first,
             )
         )
         self.render_mode = render_mode

@@ -72,6 +72,8 @@ _PAPER: dict[str, Any] = {
     "success_reward": 0.0,
     "collision_reward": 0.0,
     "goal_reward_mode": "paper",
+    "avoidance_range": None,  # None: the avoidance term speaks at any distance
+    "goal_first": False,
 }
 
 #: (behaviour, version) -> the default of every option: the single source of truth of what
@@ -114,6 +116,11 @@ class TaskConfig:
         collision_reward: added on the step that collides (finite).
         goal_reward_mode: ``paper`` (section 4.1) or ``rotation`` (translation conditions
             dropped, :func:`facl_nav.envs.tasks.rotation_goal_reward`).
+        avoidance_range: ``(front_m, side_m)``: the avoidance term speaks (+-1) only while
+            the front groups read under ``front_m`` or a side group under ``side_m``, and is
+            0 otherwise; None: at any distance (the paper).
+        goal_first: the avoidance term is 0 while the goal is ahead and nearer than every
+            sonar group (an obstacle beyond the goal is not in the way).
     """
 
     name: str
@@ -126,6 +133,8 @@ class TaskConfig:
     success_reward: float = VERSION_DEFAULT
     collision_reward: float = VERSION_DEFAULT
     goal_reward_mode: str = VERSION_DEFAULT
+    avoidance_range: tuple[float, float] | None = VERSION_DEFAULT
+    goal_first: bool = VERSION_DEFAULT
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or self.name not in TASK_NAMES:
@@ -158,6 +167,10 @@ class TaskConfig:
         _number(self, "avoidance_horizon", positive=True, none="the paper's rule")
         _number(self, "success_reward")
         _number(self, "collision_reward")
+        _distance_pair(self, "avoidance_range")
+        if not isinstance(self.goal_first, (bool, np.bool_)):
+            raise TaskConfigError(f"goal_first must be True or False, got {self.goal_first!r}")
+        object.__setattr__(self, "goal_first", bool(self.goal_first))
 
     # --- constructors --------------------------------------------------------------------
     @classmethod
@@ -202,8 +215,11 @@ class TaskConfig:
 
     # --- views ---------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """Every field as plain JSON types (str, int, float, bool, None)."""
-        return {f: getattr(self, f) for f in FIELDS}
+        """Every field as plain JSON types (str, int, float, bool, None, lists)."""
+        return {
+            f: list(v) if isinstance(v, tuple) else v
+            for f, v in ((f, getattr(self, f)) for f in FIELDS)
+        }
 
     def options(self) -> dict[str, Any]:
         """The option fields (every field but ``name`` and ``version``)."""
@@ -274,6 +290,20 @@ def _number(cfg: TaskConfig, key: str, positive: bool = False, none: str | None 
     if not math.isfinite(value) or (positive and not value > 0):
         raise TaskConfigError(f"{key} must be {allowed}, got {value}")
     object.__setattr__(cfg, key, value)
+
+
+def _distance_pair(cfg: TaskConfig, key: str) -> None:
+    value = getattr(cfg, key)
+    if value is None:
+        return
+    allowed = "None or two finite distances > 0 (front m, side m)"
+    try:
+        pair = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise TaskConfigError(f"{key} must be {allowed}, got {value!r}") from None
+    if len(pair) != 2 or not all(math.isfinite(v) and v > 0 for v in pair):
+        raise TaskConfigError(f"{key} must be {allowed}, got {value!r}")
+    object.__setattr__(cfg, key, pair)
 
 
 def resolve_task_config(

@@ -62,6 +62,8 @@ GOAL_RADIUS = 0.3
 ALIGN_TOLERANCE = np.deg2rad(1.0)
 #: |theta * theta_dot| below this (rad^2/s) counts as zero in the goal reward.
 RATE_ZERO_TOLERANCE = 1e-6
+#: With ``goal_first``, a goal ahead this much (m) nearer than every sonar group is "first".
+GOAL_FIRST_MARGIN = 0.1
 #: The fusion's reward weights (avoidance, goal seeking), section 4.3.
 FUSION_WEIGHTS = (0.7, 0.3)
 #: Upper bound of the goal-distance observation (m): the diagonal of the largest map.
@@ -216,6 +218,10 @@ class Task:
         self.config = config
         #: Distance (m) beyond which the avoidance reward ignores obstacles (None: paper).
         self.avoidance_horizon = config.avoidance_horizon
+        #: (front m, side m) within which the avoidance term speaks (None: any distance).
+        self.avoidance_range = config.avoidance_range
+        #: Silence the avoidance term while the goal is ahead and nearer than any obstacle.
+        self.goal_first = config.goal_first
         #: "paper" (section 4.1) or "rotation" (:func:`rotation_goal_reward`).
         self.goal_reward_mode = config.goal_reward_mode
         #: Added on the step that reaches the goal / collides (0 in the paper).
@@ -232,6 +238,7 @@ class Task:
         self._goal = (0.0, 0.0)
         self._has_goal = False
         self._theta = 0.0
+        self._rho = 0.0
         self._groups = [SONAR_MAX_RANGE] * 4
         self._obs_low = self.observation_space.low.astype(np.float64).tolist()
         self._obs_high = self.observation_space.high.astype(np.float64).tolist()
@@ -351,10 +358,10 @@ class Task:
         """Start an episode at this reading with this goal (m); returns the observation."""
         self._has_goal = goal is not None
         self._goal = (0.0, 0.0) if goal is None else (float(goal[0]), float(goal[1]))
-        self._theta, rho = goal_polar(reading.pose, self._goal)
+        self._theta, self._rho = goal_polar(reading.pose, self._goal)
         sonar = reading.sonar.tolist()
         self._groups = sonar_groups(sonar)
-        return self._observation(sonar, self._theta, rho)
+        return self._observation(sonar, self._theta, self._rho)
 
     def info(
         self, reading: Reading, command: Command, success: bool, terms: dict[str, float]
@@ -390,7 +397,7 @@ class Task:
             reward += self.collision_reward
         success = reached if self.uses_goal else not reading.collision
         terminated = bool(reading.collision or reached)
-        self._theta = theta
+        self._theta, self._rho = theta, rho
         sonar = reading.sonar.tolist()
         self._groups = sonar_groups(sonar)
         obs = self._observation(sonar, theta, rho)
@@ -401,8 +408,10 @@ class Task:
     ) -> dict[str, float]:
         terms = {}
         if self.uses_sonar:
-            terms["avoidance"] = avoidance_reward(
-                self._groups, command.rot_deg_s, self.avoidance_horizon
+            terms["avoidance"] = (
+                avoidance_reward(self._groups, command.rot_deg_s, self.avoidance_horizon)
+                if self._obstacle_in_the_way()
+                else 0.0
             )
         if self.uses_goal:
             close = rho < self.close_radius
@@ -411,6 +420,20 @@ class Task:
             else:
                 terms["goal"] = goal_reward(theta, theta_dot, command.trans_mm_s, close)
         return terms
+
+    def _obstacle_in_the_way(self) -> bool:
+        """Does the avoidance term speak in the state the action was chosen in? Always in
+        the paper; with ``avoidance_range`` only near an obstacle, with ``goal_first`` not
+        while the goal is ahead and nearer than every sonar group (:data:`GOAL_FIRST_MARGIN`)."""
+        g = self._groups
+        if self.avoidance_range is not None:
+            front_m, side_m = self.avoidance_range
+            if min(g[1], g[2]) >= front_m and min(g[0], g[3]) >= side_m:
+                return False
+        if self.goal_first and self.uses_goal:
+            goal_ahead = abs(self._theta) < math.pi / 2
+            return not (goal_ahead and self._rho < min(g) - GOAL_FIRST_MARGIN)
+        return True
 
     def _combine(self, terms: dict[str, float]) -> float:
         return float(sum(terms.values()))

@@ -132,6 +132,8 @@ class P2OSEnv(TaskEnv):
         success_reward: float = VERSION_DEFAULT,
         collision_reward: float = VERSION_DEFAULT,
         goal_reward_mode: str = VERSION_DEFAULT,
+        avoidance_range: tuple[float, float] | None = VERSION_DEFAULT,
+        goal_first: bool = VERSION_DEFAULT,
         task_config: TaskConfig | Mapping[str, Any] | None = None,
     ) -> None:
         if render_mode is not None:
@@ -154,6 +156,8 @@ class P2OSEnv(TaskEnv):
                 success_reward=success_reward,
                 collision_reward=collision_reward,
                 goal_reward_mode=goal_reward_mode,
+                avoidance_range=avoidance_range,
+                goal_first=goal_first,
             )
         )
         self.render_mode = None
