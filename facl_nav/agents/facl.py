@@ -170,25 +170,39 @@ _P_GAMMA, _P_GL, _P_GLA, _P_GRHO, _P_SP, _P_KAPPA, _P_DEC, _P_AVG, _P_1MAVG = ra
 _P_BMIN, _P_BMAX, _P_FLOOR, _P_ALR, _P_DBD = range(9, 14)
 
 _PAPER_GOAL = {"theta": 50.0, "lam": 0.9, "lam_actor": 0.9, "rho": 0.5, "s_p": 0.1, "gamma": 0.9}
-#: Parameters per behaviour. Goal seeking and fusion are the paper's (sections 4.1, 4.3);
-#: the paper gives none for avoidance, which keeps the goal-seeking values.
-PRESETS: dict[str, dict[str, float]] = {
+_PAPER = {
     "goal_seeking": dict(_PAPER_GOAL),
     "obstacle_avoidance": dict(_PAPER_GOAL),
     "fused": {**_PAPER_GOAL, "theta": 20.0, "s_p": 0.9},
+}
+#: Changes of the v1 presets from the paper's, each justified by a measurement
+#: (benchmarks/RESULTS.md, "v1 presets").
+_V1_CHANGES: dict[str, dict[str, float]] = {
+    "goal_seeking": {},
+    "obstacle_avoidance": {},
+    "fused": {},
+}
+#: Parameters per (behaviour, task version). Goal seeking and fusion are the paper's
+#: (sections 4.1, 4.3); the paper gives none for avoidance, which keeps the goal-seeking
+#: values. Version 1 changes them only where :data:`_V1_CHANGES` says.
+PRESETS: dict[tuple[str, int], dict[str, float]] = {
+    **{(task, 0): dict(values) for task, values in _PAPER.items()},
+    **{(task, 1): {**_PAPER[task], **_V1_CHANGES[task]} for task in _PAPER},
 }
 
 PARAM_NAMES = tuple(f.name for f in fields(FACLParams))
 
 
-def preset(task: str, **overrides: Any) -> FACLParams:
-    """The parameters of a behaviour, with keyword overrides; unknown names are a TypeError."""
-    if task not in PRESETS:
-        raise ValueError(f"unknown task {task!r}; allowed: {', '.join(PRESETS)}")
+def preset(task: str, version: int = 0, **overrides: Any) -> FACLParams:
+    """The parameters of a behaviour's task version, with keyword overrides; an unknown
+    behaviour or version is a ValueError, an unknown parameter name a TypeError."""
+    if (task, version) not in PRESETS:
+        allowed = ", ".join(f"{t} v{v}" for t, v in PRESETS)
+        raise ValueError(f"no FACL preset for {task!r} version {version!r}; allowed: {allowed}")
     unknown = sorted(set(overrides) - set(PARAM_NAMES))
     if unknown:
         raise TypeError(f"unknown FACL parameter(s) {unknown}; allowed: {', '.join(PARAM_NAMES)}")
-    return FACLParams(**{**PRESETS[task], **overrides})
+    return FACLParams(**{**PRESETS[(task, version)], **overrides})
 
 
 def directed_table(theta: float, enabled: bool = True) -> np.ndarray:
@@ -599,7 +613,7 @@ class FACL:
         self.task_config = spec["task_config"]
         self.env_id: str | None = spec["env_id"]
         self.observation_names: tuple[str, ...] = tuple(spec["observation_names"])
-        self.params = preset(self.task_name, **params)
+        self.params = preset(self.task_name, self.task_config.version, **params)
         if isinstance(fis, GridFIS):
             self.fis = fis
         elif fis is None or isinstance(fis, dict):

@@ -68,9 +68,9 @@ def _facl_describe(env_id: str) -> dict[str, Any]:
     from facl_nav.registration import ENV_SPECS
 
     desc: dict[str, Any] = {"action_type": "continuous"}
-    task = ENV_SPECS.get(env_id, (None, None, {}))[2].get("task")
-    if task is not None:
-        desc["params"] = asdict(preset(task))
+    kwargs = ENV_SPECS.get(env_id, (None, None, {}))[2]
+    if "task" in kwargs:
+        desc["params"] = asdict(preset(kwargs["task"], kwargs.get("version", 0)))
     return desc
 
 
