@@ -34,15 +34,15 @@ def test_steers_at_the_goal_in_the_open(fused_rule):
 
 def test_turns_away_from_the_nearer_side(fused_rule):
     # Obstacle ahead, nearer on the right: turn left (+) even though the goal is right.
-    assert fused_rule.command(_fused([2.0, 0.6, 0.7, 2.0], -30.0, 4.0))[0] == 20.0
+    assert fused_rule.command(_fused([2.0, 0.5, 0.55, 2.0], -30.0, 4.0))[0] == 20.0
     # A side group under 0.45 m on the left: turn right.
     assert fused_rule.command(_fused([CLEAR, CLEAR, CLEAR, 0.4], 30.0, 4.0))[0] == -20.0
 
 
 def test_a_goal_before_the_obstacle_is_steered_at(fused_rule):
-    assert fused_rule.command(_fused([2.0, 0.7, 0.7, 2.0], 10.0, 0.4))[0] == pytest.approx(10.0)
+    assert fused_rule.command(_fused([2.0, 0.5, 0.5, 2.0], 10.0, 0.3))[0] == pytest.approx(10.0)
     # The same goal behind the robot: the obstacle counts.
-    assert abs(fused_rule.command(_fused([2.0, 0.7, 0.75, 2.0], 120.0, 0.4))[0]) == 20.0
+    assert abs(fused_rule.command(_fused([2.0, 0.5, 0.55, 2.0], 120.0, 0.3))[0]) == 20.0
 
 
 def test_goal_seeking_drives_only_when_aligned():
