@@ -2,12 +2,18 @@
 
 Everything an SB3 baseline needs to be compared fairly with FACL lives here:
 
-* :data:`HYPERPARAMS`, one table: algorithm -> env id -> constructor keyword arguments.
+* :data:`HYPERPARAMS`, one table: algorithm -> behaviour -> constructor keyword arguments.
   The starting points are rl-baselines3-zoo's classic-control settings (``hyperparams/*.yml``
   of the zoo); what we changed and why is written next to each entry.
-* :data:`ACTION_TYPES`: the env action variant each algorithm uses on each task
+* :data:`ACTION_TYPES`: the env action variant each algorithm uses on each behaviour
   (``action_type=`` kwarg of the facl-nav envs). DQN needs ``"discrete"``; SAC needs
   ``"continuous"``.
+* :func:`task_of`: the behaviour of an env id (the ``task`` of its registration kwargs, or of
+  the ``gym.make`` kwargs, or of an env). Both tables are keyed by behaviour (the task name:
+  ``goal_seeking``, ``obstacle_avoidance``, ``fused``), so every reward version of a
+  behaviour (``facl_nav/GoalSeeking-v0`` and ``-v1``, ``facl_nav/P2OS-v0`` with
+  ``task="goal_seeking"``) gets the same entry. An env whose behaviour cannot be told gets
+  :data:`DEFAULT_HYPERPARAMS` and :data:`DEFAULT_ACTION_TYPES`.
 * :func:`configure_torch`: torch's thread count is fixed explicitly (and returned, so that
   callers record it); results are reproducible for a given seed and thread count.
 * :func:`make_baseline`: builds the model on CPU (``device="cpu"``) over a ``DummyVecEnv``
@@ -41,13 +47,20 @@ variants before relying on the choice.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-#: The tasks, by env id.
+#: The behaviours, the keys of the tables (the envs' task names).
+GOAL_SEEKING = "goal_seeking"
+OBSTACLE_AVOIDANCE = "obstacle_avoidance"
+FUSION = "fused"
+TASKS = (GOAL_SEEKING, OBSTACLE_AVOIDANCE, FUSION)
+
+#: One env id of each behaviour (version 0, the paper's reward; the v1 twins get the same
+#: table entries).
 GOAL = "facl_nav/GoalSeeking-v0"
 AVOID = "facl_nav/ObstacleAvoidance-v0"
 FUSED = "facl_nav/FusedNavigation-v0"
@@ -56,14 +69,14 @@ TASK_IDS = (GOAL, AVOID, FUSED)
 #: Default torch intra-op threads per run (one run per core on a 2-core machine).
 DEFAULT_TORCH_THREADS = 1
 
-#: Env action variant per algorithm and task (see the module docstring for PPO's choice).
+#: Env action variant per algorithm and behaviour (see the module docstring for PPO's choice).
 ACTION_TYPES: dict[str, dict[str, str]] = {
-    "ppo": {GOAL: "discrete", AVOID: "discrete", FUSED: "continuous"},
-    "dqn": {task: "discrete" for task in TASK_IDS},
-    "a2c": {task: "discrete" for task in TASK_IDS},
-    "sac": {task: "continuous" for task in TASK_IDS},
+    "ppo": {GOAL_SEEKING: "discrete", OBSTACLE_AVOIDANCE: "discrete", FUSION: "continuous"},
+    "dqn": {task: "discrete" for task in TASKS},
+    "a2c": {task: "discrete" for task in TASKS},
+    "sac": {task: "continuous" for task in TASKS},
 }
-#: Variant for an env id not in the table.
+#: Variant for an env whose behaviour is not in the table.
 DEFAULT_ACTION_TYPES: dict[str, str] = {
     "ppo": "discrete",
     "dqn": "discrete",
@@ -72,10 +85,56 @@ DEFAULT_ACTION_TYPES: dict[str, str] = {
 }
 
 
-def action_type(algo: str, env_id: str | None) -> str:
-    """The env ``action_type`` that ``algo`` uses on ``env_id``."""
+def task_of(
+    env_id: str | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
+    env: gym.Env | None = None,
+) -> str | None:
+    """The behaviour (task name) the tables use for an env, or None if it cannot be told.
+
+    Args:
+        env_id: a registered env id (its registration kwargs are read; any version), or a
+            task name itself (``"fused"``).
+        env_kwargs: the ``gym.make`` kwargs, which override the registration's (``task=``
+            or ``task_config=``, e.g. for ``facl_nav/P2OS-v0``).
+        env: an env; its ``env.unwrapped.task_config.name`` decides before anything else.
+
+    A facl-nav env id given no task is the envs' default behaviour (fused); an id of
+    another package, or an unknown one, gives None.
+    """
+    if env is not None:
+        config = getattr(env.unwrapped, "task_config", None)
+        name = getattr(config, "name", None) or getattr(
+            getattr(env.unwrapped, "task", None), "name", None
+        )
+        if name in TASKS:
+            return name
+    if env_id in TASKS:
+        return env_id
+    spec = gym.registry.get(env_id) if env_id else None
+    if spec is None and not env_kwargs:
+        return None
+    entry = spec.entry_point if spec is not None else None
+    kwargs = {**(spec.kwargs if spec is not None else {}), **(env_kwargs or {})}
+    if "task" not in kwargs and "task_config" not in kwargs:
+        if not (isinstance(entry, str) and entry.startswith("facl_nav.")):
+            return None
+    from facl_nav.envs.task_config import VERSION_DEFAULT, TaskConfigError, resolve_task_config
+
+    try:
+        name = resolve_task_config(
+            kwargs.get("task_config"), task=kwargs.get("task", VERSION_DEFAULT)
+        ).name
+    except (TaskConfigError, TypeError, ValueError):
+        return None
+    return name if name in TASKS else None
+
+
+def action_type(algo: str, env_id: str | None, env_kwargs: Mapping[str, Any] | None = None) -> str:
+    """The env ``action_type`` that ``algo`` uses on ``env_id``'s behaviour (:func:`task_of`;
+    ``env_id`` may also be a task name)."""
     key = _check_algo(algo)
-    return ACTION_TYPES[key].get(env_id or "", DEFAULT_ACTION_TYPES[key])
+    return ACTION_TYPES[key].get(task_of(env_id, env_kwargs) or "", DEFAULT_ACTION_TYPES[key])
 
 
 def _linear(start: float) -> Callable[[float], float]:
@@ -140,23 +199,24 @@ _SAC_BASE: dict[str, Any] = {
     "rescale_obs": True,
 }
 
-#: algorithm -> env id -> keyword arguments (see the comments above for the sources).
+#: algorithm -> behaviour -> keyword arguments (see the comments above for the sources).
 HYPERPARAMS: dict[str, dict[str, dict[str, Any]]] = {
     "ppo": {
-        GOAL: {**_PPO_BASE, "gamma": 0.99},
-        AVOID: {**_PPO_BASE, "ent_coef": 0.01},
-        FUSED: {**_PPO_BASE, "gamma": 0.99},
+        GOAL_SEEKING: {**_PPO_BASE, "gamma": 0.99},
+        OBSTACLE_AVOIDANCE: {**_PPO_BASE, "ent_coef": 0.01},
+        FUSION: {**_PPO_BASE, "gamma": 0.99},
     },
     "dqn": {
-        GOAL: {**_DQN_BASE, "gamma": 0.99},
-        AVOID: dict(_DQN_BASE),
-        FUSED: {**_DQN_BASE, "gamma": 0.99},
+        GOAL_SEEKING: {**_DQN_BASE, "gamma": 0.99},
+        OBSTACLE_AVOIDANCE: dict(_DQN_BASE),
+        FUSION: {**_DQN_BASE, "gamma": 0.99},
     },
-    "a2c": {task: dict(_A2C_BASE) for task in TASK_IDS},
-    "sac": {task: dict(_SAC_BASE) for task in TASK_IDS},
+    "a2c": {task: dict(_A2C_BASE) for task in TASKS},
+    "sac": {task: dict(_SAC_BASE) for task in TASKS},
 }
 
-#: Settings for an env id that is not in the table (tests, user envs): the zoo's bases.
+#: Settings for an env whose behaviour is not in the table (tests, user envs): the zoo's
+#: bases.
 DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
     "ppo": _PPO_BASE,
     "dqn": _DQN_BASE,
@@ -180,10 +240,13 @@ def _check_algo(algo: str) -> str:
     return key
 
 
-def hyperparameters(algo: str, env_id: str | None) -> dict[str, Any]:
-    """A copy of the table entry for ``algo`` on ``env_id`` (the zoo base if not listed)."""
+def hyperparameters(
+    algo: str, env_id: str | None, env_kwargs: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
+    """A copy of the table entry for ``algo`` on ``env_id``'s behaviour (:func:`task_of`;
+    ``env_id`` may also be a task name), the zoo base if the behaviour is not listed."""
     key = _check_algo(algo)
-    table = HYPERPARAMS[key].get(env_id) if env_id else None
+    table = HYPERPARAMS[key].get(task_of(env_id, env_kwargs) or "")
     return dict(table if table is not None else DEFAULT_HYPERPARAMS[key])
 
 
@@ -257,21 +320,26 @@ def make_baseline(
             (then ``n_envs`` is forced to 1). An id gets ``action_type`` from
             :data:`ACTION_TYPES` unless ``env_kwargs`` sets it.
         seed: seed of the model and of the env copies (copy ``i`` is seeded ``seed + i``).
-        env_id: the id whose table entry to use (defaults to ``env`` when it is an id).
+        env_id: the id whose behaviour's table entry to use (defaults to ``env`` when it is
+            an id; with an env and no id, the env's own task decides).
         torch_threads: torch intra-op threads, set with :func:`configure_torch`.
-        env_kwargs: kwargs for ``gym.make`` when ``env`` is an id.
+        env_kwargs: kwargs for ``gym.make`` when ``env`` is an id; with a factory they only
+            tell the behaviour (:func:`task_of`, e.g. ``task=`` of ``facl_nav/P2OS-v0``).
         **overrides: replace table entries (``n_envs`` and ``rescale_obs`` included).
 
     Returns:
-        The SB3 model; ``model.facl_nav_info`` records the hyperparameters used and the
-        torch thread count.
+        The SB3 model; ``model.facl_nav_info`` records the behaviour whose table entry was
+        used (``task``, None for the zoo base), the hyperparameters and the torch thread
+        count.
     """
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     key = _check_algo(algo)
+    task = task_of(env_id, env_kwargs)
     if isinstance(env, str):
         env_id = env_id or env
-        kwargs = {"action_type": action_type(key, env), **(env_kwargs or {})}
+        task = task_of(env_id, env_kwargs)
+        kwargs = {"action_type": action_type(key, env, env_kwargs), **(env_kwargs or {})}
         ident = env
 
         def factory() -> gym.Env:
@@ -280,6 +348,8 @@ def make_baseline(
     elif isinstance(env, gym.Env):
         single = env
         overrides.setdefault("n_envs", 1)
+        if env_id is None:
+            task = task_of(env=env)
 
         def factory() -> gym.Env:
             return single
@@ -287,7 +357,7 @@ def make_baseline(
     else:
         factory = env
 
-    params = hyperparameters(key, env_id)
+    params = hyperparameters(key, task)
     params.update(overrides)
     n_envs = int(params.pop("n_envs", 1))
     rescale = bool(params.pop("rescale_obs", False))
@@ -304,6 +374,7 @@ def make_baseline(
     model.facl_nav_info = {
         "algo": key,
         "env_id": env_id,
+        "task": task,
         "n_envs": n_envs,
         "rescale_obs": rescale,
         "hyperparameters": describe_hyperparameters(params),

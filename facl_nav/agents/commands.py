@@ -238,7 +238,9 @@ def train_command(args: argparse.Namespace) -> int:
     if args.agent != "facl":
         from facl_nav.agents.baselines import action_type
 
-        return train_sb3(args, out, _env_kwargs(args, action_type(args.agent, args.env)))
+        return train_sb3(
+            args, out, _env_kwargs(args, action_type(args.agent, args.env, args.env_kwargs))
+        )
     kwargs = _env_kwargs(args)
     env = _path_monitor(_make_env(args.env, kwargs), out / "monitor.csv")
     try:
@@ -269,7 +271,8 @@ def _sb3_eval_env(algo: str, env_id: str, kwargs: dict[str, Any]) -> gym.Env:
     from facl_nav.agents.baselines import hyperparameters, wrap_observation
 
     env = _make_env(env_id, kwargs)
-    return wrap_observation(env) if hyperparameters(algo, env_id).get("rescale_obs") else env
+    rescale = hyperparameters(algo, env_id, kwargs).get("rescale_obs")
+    return wrap_observation(env) if rescale else env
 
 
 def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> int:
@@ -307,7 +310,10 @@ def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> in
             self.bar.close()
 
     try:
-        model = make_baseline(algo, factory, seed=args.seed, env_id=args.env, **(args.params or {}))
+        model = make_baseline(
+            algo, factory, seed=args.seed, env_id=args.env, env_kwargs=kwargs,
+            **(args.params or {}),
+        )  # fmt: skip
     except (TypeError, ValueError) as exc:
         raise SystemExit(f"facl-nav train: {exc}") from None
     print(f"{algo.upper()} on {args.env} ({kwargs['action_type']} actions),"
@@ -362,7 +368,7 @@ def _eval_sb3(args: argparse.Namespace) -> int:
     from facl_nav.agents.baselines import action_type
 
     env_id = args.env or json.loads(summary_path.read_text())["env"]
-    env = _sb3_eval_env(algo, env_id, _env_kwargs(args, action_type(algo, env_id)))
+    env = _sb3_eval_env(algo, env_id, _env_kwargs(args, action_type(algo, env_id, args.env_kwargs)))
     if (
         model.observation_space.shape != env.observation_space.shape
         or model.action_space != env.action_space
