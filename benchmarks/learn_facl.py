@@ -238,8 +238,10 @@ def main() -> None:
     label = f"v{args.version}" + ("_" + "_".join(names) if args.only else "")
     out = args.out or Path(f"benchmarks/results/learn_facl_{label}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
+    from facl_nav.bench.runner import hardware_info
+
     record = {"args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
-              "wall_s": wall, "summary": summary, "rule": rules, "results": results}  # fmt: skip
+              "hardware": hardware_info(), "wall_s": wall, "summary": summary, "rule": rules, "results": results}  # fmt: skip
     out.write_text(json.dumps(record, indent=2, default=float) + "\n")
     print(f"wrote {out}")
 
