@@ -240,8 +240,14 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     from facl_nav.bench.runner import hardware_info
 
-    record = {"args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
-              "hardware": hardware_info(), "wall_s": wall, "summary": summary, "rule": rules, "results": results}  # fmt: skip
+    record = {
+        "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+        "hardware": hardware_info(),
+        "wall_s": wall,
+        "summary": summary,
+        "rule": rules,
+        "results": results,
+    }
     out.write_text(json.dumps(record, indent=2, default=float) + "\n")
     print(f"wrote {out}")
 

@@ -126,9 +126,12 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     from facl_nav.bench.runner import hardware_info
 
-    record = {"args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
-              "hardware": hardware_info(), "wall_s": wall, "results": [{k: v for k, v in r.items() if k != "paths"}
-                                          for r in results]}  # fmt: skip
+    record = {
+        "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
+        "hardware": hardware_info(),
+        "wall_s": wall,
+        "results": [{k: v for k, v in r.items() if k != "paths"} for r in results],
+    }
     args.out.write_text(json.dumps(record, indent=2, default=float) + "\n")
     print(f"wrote {args.out} and {args.figure}")
 
