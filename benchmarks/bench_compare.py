@@ -32,9 +32,11 @@ START = "<!-- bench_compare:start (written by benchmarks/bench_compare.py record
 END = "<!-- bench_compare:end -->"
 HEADING = "## FACL against PPO and DQN (facl-nav bench)"
 
-#: The recorded comparison; ``{out}`` is replaced by ``--out``.
+#: The recorded comparison; ``{out}`` is replaced by ``--out``. ``all-v0``: the paper's
+#: rewards, the envs the recorded numbers were measured on (``all`` is now the latest
+#: version of each behaviour).
 COMMAND = (
-    "facl-nav bench --env all --agents facl,ppo,dqn --seeds 5 --steps 40000 "
+    "facl-nav bench --env all-v0 --agents facl,ppo,dqn --seeds 5 --steps 40000 "
     "--eval-every 4000 --eval-episodes 10 --out {out} --workers 2"
 )
 

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import pytest
 
-from facl_nav.agents.baselines import action_type
-from facl_nav.cli import main
+from facl_nav.agents.baselines import action_type, describe_hyperparameters, hyperparameters
+from facl_nav.agents.facl import preset
+from facl_nav.bench.commands import BENCH_ENV_IDS, ENV_GROUPS
+from facl_nav.cli import build_parser, main
 
 TINY = ["--seeds", "2", "--steps", "320", "--eval-every", "320", "--eval-episodes", "1"]
 
@@ -20,6 +23,16 @@ TINY = ["--seeds", "2", "--steps", "320", "--eval-every", "320", "--eval-episode
             ["--env", "facl_nav/Nope-v0"],
             "unknown env id 'facl_nav/Nope-v0'; allowed: facl_nav/Goal",
         ),
+        (
+            ["--env", "facl_nav/GoalSeeking-v1,facl_nav/GoalSeeking-v9"],
+            "unknown env id 'facl_nav/GoalSeeking-v9'; allowed: facl_nav/GoalSeeking-v0, "
+            "facl_nav/ObstacleAvoidance-v0, facl_nav/FusedNavigation-v0, "
+            "facl_nav/GoalSeeking-v1, facl_nav/ObstacleAvoidance-v1, "
+            "facl_nav/FusedNavigation-v1 (or 'all', 'all-v0', 'all-v1')",
+        ),
+        (["--env", "facl_nav/P2OS-v0"], "unknown env id 'facl_nav/P2OS-v0'; allowed:"),
+        (["--env", "all-v2"], "unknown env id 'all-v2'; allowed:"),
+        (["--env", "all,facl_nav/FusedNavigation-v1"], "env id listed twice"),
         (["--env", "all", "--agents", "facl,td3"], "unknown agent 'td3'; allowed: facl, ppo, dqn"),
         (["--env", "all", "--agents", "ppo,ppo"], "agent listed twice"),
         (["--env", "all", "--steps", "0"], "--steps: expected a positive integer (>= 1), got 0"),
@@ -45,9 +58,66 @@ def test_bad_arguments_say_what_is_allowed(
     assert not (tmp_path / "runs").exists()
 
 
+V0 = ["facl_nav/GoalSeeking-v0", "facl_nav/ObstacleAvoidance-v0", "facl_nav/FusedNavigation-v0"]
+V1 = [env_id.replace("-v0", "-v1") for env_id in V0]
+
+
+@pytest.mark.parametrize(
+    "env, expected",
+    [
+        ("all", V1),  # the latest version of each behaviour
+        ("all-v0", V0),
+        ("all-v1", V1),
+        ("all-v0,all-v1", V0 + V1),
+        ("facl_nav/ObstacleAvoidance-v1,facl_nav/GoalSeeking-v0", [V1[1], V0[0]]),
+        (" facl_nav/FusedNavigation-v1 , ", [V1[2]]),
+    ],
+)
+def test_env_ids_and_groups(env: str, expected: list[str], tmp_path: Path) -> None:
+    argv = ["bench", "--env", env, "--steps", "8", "--eval-every", "8", "--out", str(tmp_path)]
+    assert build_parser().parse_args(argv).env == expected
+    assert set(BENCH_ENV_IDS) == set(V0 + V1)
+    assert set(ENV_GROUPS) == {"all", "all-v0", "all-v1"}
+
+
+def test_bench_on_a_v1_id_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    env_id = "facl_nav/ObstacleAvoidance-v1"
+    out = tmp_path / "bench"
+    argv = ["bench", "--env", env_id, "--agents", "facl,ppo", "--seeds", "1", "--steps", "320",
+            "--eval-every", "160", "--eval-episodes", "1", "--out", str(out),
+            "--bootstrap-reps", "50", "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    assert "2/2 runs finished (0 reused, 2 executed)" in capsys.readouterr().out
+    records = {}
+    for path in (out / "runs").glob("*.json"):
+        r = json.loads(path.read_text())
+        records[r["spec"]["agent"]] = r
+    assert set(records) == {"facl", "ppo"}
+    for r in records.values():
+        assert r["status"] == "ok" and r["spec"]["env_id"] == env_id
+        assert [e["env_steps"] for e in r["evals"]] == [0, 160, 320]
+    # PPO gets the project's avoidance entry (as on the v0 twin), not the zoo base.
+    ppo = records["ppo"]
+    assert ppo["env_kwargs"]["action_type"] == "discrete"
+    twin = describe_hyperparameters(hyperparameters("ppo", "facl_nav/ObstacleAvoidance-v0"))
+    assert ppo["identity"]["agent_params"]["hyperparameters"] == twin
+    assert twin["ent_coef"] == 0.01
+    assert ppo["agent_info"]["task"] == "obstacle_avoidance"
+    assert ppo["agent_info"]["hyperparameters"]["ent_coef"] == 0.01
+    assert ppo["agent_info"]["n_envs"] == 8
+    facl = records["facl"]
+    assert facl["env_kwargs"]["action_type"] == "continuous"
+    v1_preset = json.loads(json.dumps(asdict(preset("obstacle_avoidance", 1))))
+    assert facl["identity"]["agent_params"]["params"] == v1_preset
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["env_ids"] == [env_id]
+    assert summary["final"][env_id]["ppo"]["spl"]["point"] is None  # no goal in avoidance
+    assert f"## {env_id}" in (out / "report.md").read_text()
+
+
 def test_bench_end_to_end_and_rerun(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "bench"
-    argv = ["bench", "--env", "all", "--agents", "facl,ppo,dqn", *TINY, "--out", str(out),
+    argv = ["bench", "--env", "all-v0", "--agents", "facl,ppo,dqn", *TINY, "--out", str(out),
             "--bootstrap-reps", "200"]  # fmt: skip
     assert main(argv) == 0
     printed = capsys.readouterr().out

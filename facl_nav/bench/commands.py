@@ -1,9 +1,22 @@
 """The ``facl-nav bench`` subcommand.
 
-Example (the three tasks, FACL against PPO and DQN, 5 seeds)::
+Example (the three behaviours, FACL against PPO and DQN, 5 seeds)::
 
     facl-nav bench --env all --agents facl,ppo,dqn --seeds 5 --steps 20000 \\
         --eval-every 2000 --eval-episodes 10 --out bench_out --workers 2
+
+``--env`` takes any simulated facl-nav behaviour id of any reward version
+(:data:`BENCH_ENV_IDS`: ``facl_nav/GoalSeeking-v0`` ... ``facl_nav/FusedNavigation-v1``),
+comma-separated, and these groups (:data:`ENV_GROUPS`), which may be combined:
+
+* ``all``: the latest version of each behaviour (today v1, the project's reading of the
+  rewards, ``facl_nav/GoalSeeking-v1,facl_nav/ObstacleAvoidance-v1,
+  facl_nav/FusedNavigation-v1``); it follows the newest registered version;
+* ``all-v0``: version 0 of each, the paper's rewards (what ``all`` meant before the v1 ids
+  existed; use it to resume or repeat an earlier ``--env all`` benchmark);
+* ``all-v1``: version 1 of each (``all-v0,all-v1`` is all six).
+
+The report's command line records the ids a group stood for, so it always reproduces.
 
 Running the same command again skips the runs already finished in ``--out``.
 Exit code: 0 if every run finished, 1 if any run failed, 130 if interrupted, 2 for bad
@@ -20,13 +33,44 @@ from collections.abc import Callable
 from facl_nav.bench.agents import AGENTS
 from facl_nav.bench.backends import BACKENDS
 from facl_nav.bench.metrics import METRICS
+from facl_nav.registration import ENV_SPECS
 
-#: The env ids the benchmark accepts (``all`` selects every one).
-BENCH_ENV_IDS = (
-    "facl_nav/GoalSeeking-v0",
-    "facl_nav/ObstacleAvoidance-v0",
-    "facl_nav/FusedNavigation-v0",
-)
+
+def _behaviour_ids() -> dict[str, tuple[str, int]]:
+    """Simulated behaviour ids of the registration table -> (task name, reward version).
+
+    ``facl_nav/P2OS-v0`` is left out: it drives a robot (or the emulator) and takes its
+    behaviour at ``gym.make``.
+    """
+    return {
+        env_id: (kwargs["task"], int(kwargs.get("version", 0)))
+        for env_id, (entry_point, _, kwargs) in ENV_SPECS.items()
+        if entry_point.startswith("facl_nav.envs.") and "task" in kwargs
+    }
+
+
+_BEHAVIOURS = _behaviour_ids()
+#: The env ids the benchmark accepts: every behaviour, every version, in registration order.
+BENCH_ENV_IDS: tuple[str, ...] = tuple(_BEHAVIOURS)
+
+
+def _env_groups() -> dict[str, tuple[str, ...]]:
+    """``all`` (the latest version of each behaviour) and ``all-vN`` for each version N."""
+    tasks = list(dict.fromkeys(task for task, _ in _BEHAVIOURS.values()))
+    versions = sorted({version for _, version in _BEHAVIOURS.values()})
+    latest = {task: max(v for t, v in _BEHAVIOURS.values() if t == task) for task in tasks}
+    groups = {
+        "all": tuple(env_id for env_id, (t, v) in _BEHAVIOURS.items() if v == latest[t]),
+    }
+    for version in versions:
+        groups[f"all-v{version}"] = tuple(
+            env_id for env_id, (_, v) in _BEHAVIOURS.items() if v == version
+        )
+    return groups
+
+
+#: Names that stand for several env ids in ``--env`` (see the module docstring).
+ENV_GROUPS: dict[str, tuple[str, ...]] = _env_groups()
 
 
 def positive_int(text: str) -> int:
@@ -51,24 +95,52 @@ def nonnegative_int(text: str) -> int:
     return value
 
 
-def _choice_list(allowed: tuple[str, ...], what: str, all_ok: bool) -> Callable[[str], list[str]]:
+def _choice_list(
+    allowed: tuple[str, ...], what: str, groups: dict[str, tuple[str, ...]] | None = None
+) -> Callable[[str], list[str]]:
+    """argparse type: a comma-separated list of ``allowed`` items; a name of ``groups``
+    stands for its items. An unknown item, an empty list or an item listed twice (a group's
+    included) is an error naming the allowed items."""
+    groups = groups or {}
+
     def parse(text: str) -> list[str]:
         items = [t.strip() for t in text.split(",") if t.strip()]
-        if all_ok and items == ["all"]:
-            return list(allowed)
         if not items:
-            raise argparse.ArgumentTypeError(f"expected a comma-separated list of {what}")
-        bad = [t for t in items if t not in allowed]
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list of {what}s")
+        bad = [t for t in items if t not in allowed and t not in groups]
         if bad:
-            extra = " (or 'all')" if all_ok else ""
+            extra = f" (or {', '.join(map(repr, groups))})" if groups else ""
             raise argparse.ArgumentTypeError(
                 f"unknown {what} {', '.join(map(repr, bad))}; allowed: {', '.join(allowed)}{extra}"
             )
-        if len(set(items)) != len(items):
-            raise argparse.ArgumentTypeError(f"{what} listed twice in {text!r}")
-        return items
+        expanded = [x for t in items for x in (groups[t] if t in groups else (t,))]
+        twice = [t for t in dict.fromkeys(expanded) if expanded.count(t) > 1]
+        if twice:
+            raise argparse.ArgumentTypeError(f"{what} listed twice in {text!r}: {', '.join(twice)}")
+        return expanded
 
     return parse
+
+
+def _env_help() -> str:
+    def short(ids: tuple[str, ...]) -> str:
+        return ", ".join(env_id.split("/")[-1] for env_id in ids)
+
+    groups = []
+    for name, ids in ENV_GROUPS.items():
+        if name == "all":
+            what = "the latest version of each behaviour"
+        elif name == "all-v0":
+            what = "the paper's rewards; what 'all' meant before the v1 ids"
+        else:
+            what = f"version {name.removeprefix('all-v')} of each behaviour"
+        groups.append(f"'{name}' = {short(ids)} ({what})")
+    return (
+        "env ids, comma-separated, or groups of them (combinable): "
+        + "; ".join(groups)
+        + ". Ids: "
+        + ", ".join(BENCH_ENV_IDS)
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -87,14 +159,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--env",
         required=True,
-        type=_choice_list(BENCH_ENV_IDS, "env id", all_ok=True),
+        type=_choice_list(BENCH_ENV_IDS, "env id", ENV_GROUPS),
         metavar="ID[,ID...]",
-        help="env ids, comma-separated, or 'all'; allowed: " + ", ".join(BENCH_ENV_IDS),
+        help=_env_help(),
     )
     p.add_argument(
         "--agents",
         default="facl,ppo,dqn",
-        type=_choice_list(tuple(AGENTS), "agent", all_ok=False),
+        type=_choice_list(tuple(AGENTS), "agent"),
         metavar="A[,A...]",
         help="agents, comma-separated; allowed: "
         + ", ".join(AGENTS)
