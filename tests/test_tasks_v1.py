@@ -72,3 +72,59 @@ def test_bad_avoidance_range_is_refused(bad):
         TaskConfig.make("fused", avoidance_range=bad)
     with pytest.raises(TaskConfigError, match="goal_first must be True or False"):
         TaskConfig.make("fused", goal_first="yes")
+
+
+def test_goal_seeking_idle_and_speed_scaled_cases():
+    from facl_nav.envs.tasks import goal_reward
+
+    d1 = math.radians(1.0)
+    assert goal_reward(0.5, 0.0, 0.0, close=False) == 0.0  # the paper's "still"
+    assert goal_reward(0.5, 0.0, 0.0, close=False, idle_reward=-1.0) == -1.0
+    assert goal_reward(0.5 * d1, 0.0, 150.0, close=False) == 1.0
+    assert goal_reward(0.5 * d1, 0.0, 175.0, close=False, speed_scaled=True) == 0.5
+    assert goal_reward(0.5 * d1, 0.0, 350.0, close=False, speed_scaled=True) == 1.0
+    # The other cases are the paper's.
+    assert goal_reward(0.5, -0.2, 0.0, close=False, idle_reward=-1.0, speed_scaled=True) == 1.0
+    assert goal_reward(2 * d1, -0.1, 350.0, close=False, speed_scaled=True) == -1.0
+
+
+def _avoid_step(before: np.ndarray, after: np.ndarray, rot: float, trans: float, **options):
+    task = make_task("obstacle_avoidance", **options)
+    task.reset(Reading(before, np.zeros(3), False), None)
+    return task.step(Reading(after, np.zeros(3), False), Command(rot, trans)).reward_terms[
+        "avoidance"
+    ]
+
+
+def test_min_turn_counts_a_small_rotation_as_none():
+    groups = _sonar(0.5, 0.9, 1.2, 1.5)  # right nearer: turning left (+) is away
+    assert _avoid_step(groups, groups, 3.0, 200.0) == 1.0  # paper: any positive rotation
+    assert _avoid_step(groups, groups, 3.0, 200.0, min_turn_deg_s=5.0) == -1.0
+    assert _avoid_step(groups, groups, 6.0, 200.0, min_turn_deg_s=5.0) == 1.0
+
+
+def test_escape_rule_while_the_frontal_law_holds_the_robot():
+    pocket = _sonar(0.3, 0.22, 0.24, 0.6)  # right nearer: the paper pays turning left
+    opened = _sonar(0.3, 0.35, 0.40, 0.6)  # after a turn the front reads farther
+    closed = _sonar(0.3, 0.20, 0.21, 0.6)
+    options = {"escape_speed_mm_s": 35.0, "min_turn_deg_s": 5.0}
+    assert _avoid_step(pocket, closed, 10.0, 0.0) == 1.0  # paper: turning away, stuck
+    assert _avoid_step(pocket, closed, 10.0, 0.0, **options) == -1.0
+    assert _avoid_step(pocket, opened, -10.0, 0.0, **options) == 1.0  # towards, but opening
+    assert _avoid_step(pocket, opened, 2.0, 0.0, **options) == -1.0  # no turn
+    # Moving faster than 35 mm/s: the paper's rule again.
+    assert _avoid_step(pocket, closed, 10.0, 100.0, **options) == 1.0
+
+
+def test_v1_defaults_are_the_named_departures():
+    goal = TaskConfig.make("goal_seeking", 1)
+    assert (goal.idle_reward, goal.speed_scaled_alignment) == (-1.0, True)
+    avoid = TaskConfig.make("obstacle_avoidance", 1)
+    assert (avoid.min_turn_deg_s, avoid.escape_speed_mm_s, avoid.collision_reward) == (
+        5.0, 35.0, -10.0,
+    )  # fmt: skip
+    for name in ("goal_seeking", "obstacle_avoidance", "fused"):
+        v0 = TaskConfig.make(name, 0)
+        assert (v0.idle_reward, v0.min_turn_deg_s, v0.escape_speed_mm_s) == (0.0, 0.0, None)
+    with pytest.raises(TaskConfigError, match="min_turn_deg_s must be a finite number >= 0"):
+        TaskConfig.make("obstacle_avoidance", min_turn_deg_s=-1.0)

@@ -178,7 +178,9 @@ _PAPER = {
 #: Changes of the v1 presets from the paper's, each justified by a measurement
 #: (benchmarks/RESULTS.md, "v1 presets").
 _V1_CHANGES: dict[str, dict[str, float]] = {
-    "goal_seeking": {},
+    # s_p 0.1 -> 0.3: on the v1 reward the paper's s_p leaves the worst of 10 seeds at 93 %,
+    # 0.3 brings all 10 to 100 % (20,000 steps, 100 held-out episodes each).
+    "goal_seeking": {"s_p": 0.3},
     "obstacle_avoidance": {},
     "fused": {},
 }

@@ -74,6 +74,10 @@ _PAPER: dict[str, Any] = {
     "goal_reward_mode": "paper",
     "avoidance_range": None,  # None: the avoidance term speaks at any distance
     "goal_first": False,
+    "idle_reward": 0.0,  # the goal reward's "still" case
+    "speed_scaled_alignment": False,
+    "min_turn_deg_s": 0.0,  # any rotation counts as turning
+    "escape_speed_mm_s": None,  # None: no escape rule
 }
 
 #: (behaviour, version) -> the default of every option: the single source of truth of what
@@ -83,14 +87,25 @@ VERSION_DEFAULTS: dict[tuple[str, int], dict[str, Any]] = {
     ("goal_seeking", 0): {**_PAPER},
     ("obstacle_avoidance", 0): {**_PAPER},
     ("fused", 0): {**_PAPER},
-    ("goal_seeking", 1): {**_PAPER, "success_reward": 10.0},
-    ("obstacle_avoidance", 1): {**_PAPER, "collision_reward": -10.0},
+    ("goal_seeking", 1): {
+        **_PAPER,
+        "idle_reward": -1.0,  # standing still is not a way to the goal
+        "speed_scaled_alignment": True,  # aligned and moving pays Vit / 350: faster is better
+    },
+    ("obstacle_avoidance", 1): {
+        **_PAPER,
+        "min_turn_deg_s": 5.0,  # a command nearer 0 than the smallest turn is no turn
+        "escape_speed_mm_s": 35.0,  # held by the frontal law: only a turn that opens the front
+        "collision_reward": -10.0,  # touching costs
+    },
     ("fused", 1): {
         **_PAPER,
-        "goal_reward_mode": "rotation",
-        "avoidance_horizon": 0.6,
-        "success_reward": 10.0,
-        "collision_reward": -10.0,
+        # Each departure is measured alone in benchmarks/RESULTS.md ("v1 ablations").
+        "avoidance_range": (0.8, 0.45),  # avoid only near an obstacle (0.8 m ahead, 0.45 m aside)
+        "goal_first": True,  # an obstacle beyond a goal ahead is not in the way
+        "goal_reward_mode": "rotation",  # the fusion does not choose Vit: judge the turn only
+        "success_reward": 10.0,  # arriving pays
+        "collision_reward": -10.0,  # touching costs
     },
 }
 
@@ -121,6 +136,15 @@ class TaskConfig:
             0 otherwise; None: at any distance (the paper).
         goal_first: the avoidance term is 0 while the goal is ahead and nearer than every
             sonar group (an obstacle beyond the goal is not in the way).
+        idle_reward: the goal reward's "still" case (theta * theta_dot = 0 and Vit = 0);
+            the paper's 0.
+        speed_scaled_alignment: the goal reward's "aligned and moving" case pays
+            Vit / 350 mm/s instead of 1.
+        min_turn_deg_s: the avoidance term counts a rotation under this (deg/s, >= 0) as
+            none; 0: any rotation turns (the paper).
+        escape_speed_mm_s: while the frontal law holds the translation at or under this
+            (mm/s), the avoidance term pays +1 only for a turn that opens the front (the
+            frontal distance grows over the step) and -1 otherwise; None: off (the paper).
     """
 
     name: str
@@ -135,6 +159,10 @@ class TaskConfig:
     goal_reward_mode: str = VERSION_DEFAULT
     avoidance_range: tuple[float, float] | None = VERSION_DEFAULT
     goal_first: bool = VERSION_DEFAULT
+    idle_reward: float = VERSION_DEFAULT
+    speed_scaled_alignment: bool = VERSION_DEFAULT
+    min_turn_deg_s: float = VERSION_DEFAULT
+    escape_speed_mm_s: float | None = VERSION_DEFAULT
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or self.name not in TASK_NAMES:
@@ -168,9 +196,14 @@ class TaskConfig:
         _number(self, "success_reward")
         _number(self, "collision_reward")
         _distance_pair(self, "avoidance_range")
-        if not isinstance(self.goal_first, (bool, np.bool_)):
-            raise TaskConfigError(f"goal_first must be True or False, got {self.goal_first!r}")
-        object.__setattr__(self, "goal_first", bool(self.goal_first))
+        for key in ("goal_first", "speed_scaled_alignment"):
+            value = getattr(self, key)
+            if not isinstance(value, (bool, np.bool_)):
+                raise TaskConfigError(f"{key} must be True or False, got {value!r}")
+            object.__setattr__(self, key, bool(value))
+        _number(self, "idle_reward")
+        _number(self, "min_turn_deg_s", nonnegative=True)
+        _number(self, "escape_speed_mm_s", nonnegative=True, none="off")
 
     # --- constructors --------------------------------------------------------------------
     @classmethod
@@ -277,17 +310,23 @@ def _choice(cfg: TaskConfig, key: str, allowed: tuple[str, ...]) -> None:
         raise TaskConfigError(f"{key} must be one of {allowed}, got {value!r}")
 
 
-def _number(cfg: TaskConfig, key: str, positive: bool = False, none: str | None = None) -> None:
+def _number(
+    cfg: TaskConfig,
+    key: str,
+    positive: bool = False,
+    none: str | None = None,
+    nonnegative: bool = False,
+) -> None:
     value = getattr(cfg, key)
     if value is None and none is not None:
         return
-    allowed = "a finite number" + (" > 0 (m)" if positive else "")
+    allowed = "a finite number" + (" > 0 (m)" if positive else " >= 0" if nonnegative else "")
     if none is not None:
         allowed += f" or None ({none})"
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TaskConfigError(f"{key} must be {allowed}, got {value!r}")
     value = float(value)
-    if not math.isfinite(value) or (positive and not value > 0):
+    if not math.isfinite(value) or (positive and not value > 0) or (nonnegative and value < 0):
         raise TaskConfigError(f"{key} must be {allowed}, got {value}")
     object.__setattr__(cfg, key, value)
 

@@ -16,6 +16,16 @@ obstacle avoidance (4.2), from the sonar groups of the state the action was chos
   +1 if min(right groups) > min(left groups) and Vrot < 0, -1 otherwise.
 fusion (4.3): 0.7 * avoidance + 0.3 * goal seeking.
 
+Version 1 (the ``-v1`` ids, DESIGN.md section 4b) keeps these terms and departs from them
+only through the named options below, each traceable to the paper's terms and measured
+alone in benchmarks/RESULTS.md; their v1 values are in
+:data:`facl_nav.envs.task_config.VERSION_DEFAULTS`.
+
+``avoidance_range`` and ``goal_first`` (see :meth:`Task._obstacle_in_the_way`) make the
+avoidance term speak only when an obstacle is in the way: near (front groups under
+``front_m`` or a side group under ``side_m``) and not beyond a goal ahead; otherwise the
+term is 0, neither paid nor punished.
+
 Options outside the paper, all off by default: ``success_reward`` and ``collision_reward``
 (added on the arriving and the colliding step), ``avoidance_horizon`` (see
 :func:`avoidance_reward`) and ``goal_reward_mode="rotation"`` (see
@@ -133,8 +143,20 @@ def frontal_speed(groups: list[float] | np.ndarray) -> float:
     return MAX_TRANSLATION_MM_S * min(1.0, max(0.0, (front - FRONTAL_STOP_DISTANCE) / span))
 
 
-def goal_reward(theta: float, theta_dot: float, trans_mm_s: float, close: bool) -> float:
-    """The goal-seeking reinforcement of section 4.1 (DESIGN.md sign reading)."""
+def goal_reward(
+    theta: float,
+    theta_dot: float,
+    trans_mm_s: float,
+    close: bool,
+    idle_reward: float = 0.0,
+    speed_scaled: bool = False,
+) -> float:
+    """The goal-seeking reinforcement of section 4.1 (DESIGN.md sign reading).
+
+    Two v1 options (defaults: the paper): ``idle_reward`` is the value of the "still" case
+    (theta * theta_dot = 0 and Vit = 0, far from the goal; the paper's 0), and with
+    ``speed_scaled`` the "aligned and moving" case pays Vit / 350 mm/s instead of 1.
+    """
     product = theta * theta_dot
     on_spot = trans_mm_s == 0.0
     if on_spot and product < -RATE_ZERO_TOLERANCE:
@@ -142,9 +164,9 @@ def goal_reward(theta: float, theta_dot: float, trans_mm_s: float, close: bool) 
     if close:
         return -1.0
     if abs(theta) < ALIGN_TOLERANCE and not on_spot:
-        return 1.0
+        return trans_mm_s / MAX_TRANSLATION_MM_S if speed_scaled else 1.0
     if on_spot and abs(product) <= RATE_ZERO_TOLERANCE:
-        return 0.0
+        return float(idle_reward)
     return -1.0
 
 
@@ -386,7 +408,9 @@ class Task:
         pose = reading.pose.tolist()
         theta, rho = goal_polar(pose, self._goal)
         theta_dot = wrap_angle(theta - self._theta) / CONTROL_PERIOD
-        terms = self._reward_terms(theta, theta_dot, rho, command)
+        sonar = reading.sonar.tolist()
+        new_groups = sonar_groups(sonar)
+        terms = self._reward_terms(theta, theta_dot, rho, command, new_groups)
         reward = self._combine(terms)
         reached = self.uses_goal and rho < self.goal_radius and not reading.collision
         if reached and self.success_reward:
@@ -398,28 +422,48 @@ class Task:
         success = reached if self.uses_goal else not reading.collision
         terminated = bool(reading.collision or reached)
         self._theta, self._rho = theta, rho
-        sonar = reading.sonar.tolist()
-        self._groups = sonar_groups(sonar)
+        self._groups = new_groups
         obs = self._observation(sonar, theta, rho)
         return StepResult(obs, reward, terminated, bool(success), terms)
 
     def _reward_terms(
-        self, theta: float, theta_dot: float, rho: float, command: Command
+        self,
+        theta: float,
+        theta_dot: float,
+        rho: float,
+        command: Command,
+        new_groups: list[float],
     ) -> dict[str, float]:
         terms = {}
         if self.uses_sonar:
             terms["avoidance"] = (
-                avoidance_reward(self._groups, command.rot_deg_s, self.avoidance_horizon)
-                if self._obstacle_in_the_way()
-                else 0.0
+                self._avoidance_term(command, new_groups) if self._obstacle_in_the_way() else 0.0
             )
         if self.uses_goal:
             close = rho < self.close_radius
             if self.goal_reward_mode == "rotation":
                 terms["goal"] = rotation_goal_reward(theta, theta_dot, close)
             else:
-                terms["goal"] = goal_reward(theta, theta_dot, command.trans_mm_s, close)
+                terms["goal"] = goal_reward(
+                    theta, theta_dot, command.trans_mm_s, close,
+                    self.config.idle_reward, self.config.speed_scaled_alignment,
+                )  # fmt: skip
         return terms
+
+    def _avoidance_term(self, command: Command, new_groups: list[float]) -> float:
+        """Section 4.2's +-1 on the groups of the state the action was chosen in. v1
+        options: a rotation under ``min_turn_deg_s`` counts as none; while the frontal law
+        holds the translation at or under ``escape_speed_mm_s``, +1 only for a turn that
+        opens the front (the frontal distance grows over the step), -1 otherwise."""
+        rot = command.rot_deg_s
+        if abs(rot) < self.config.min_turn_deg_s:
+            rot = 0.0
+        escape = self.config.escape_speed_mm_s
+        if escape is not None and command.trans_mm_s <= escape:
+            before = min(self._groups[1], self._groups[2])
+            after = min(new_groups[1], new_groups[2])
+            return 1.0 if rot != 0.0 and after > before else -1.0
+        return avoidance_reward(self._groups, rot, self.avoidance_horizon)
 
     def _obstacle_in_the_way(self) -> bool:
         """Does the avoidance term speak in the state the action was chosen in? Always in

@@ -134,6 +134,10 @@ class P2OSEnv(TaskEnv):
         goal_reward_mode: str = VERSION_DEFAULT,
         avoidance_range: tuple[float, float] | None = VERSION_DEFAULT,
         goal_first: bool = VERSION_DEFAULT,
+        idle_reward: float = VERSION_DEFAULT,
+        speed_scaled_alignment: bool = VERSION_DEFAULT,
+        min_turn_deg_s: float = VERSION_DEFAULT,
+        escape_speed_mm_s: float | None = VERSION_DEFAULT,
         task_config: TaskConfig | Mapping[str, Any] | None = None,
     ) -> None:
         if render_mode is not None:
@@ -158,6 +162,10 @@ class P2OSEnv(TaskEnv):
                 goal_reward_mode=goal_reward_mode,
                 avoidance_range=avoidance_range,
                 goal_first=goal_first,
+                idle_reward=idle_reward,
+                speed_scaled_alignment=speed_scaled_alignment,
+                min_turn_deg_s=min_turn_deg_s,
+                escape_speed_mm_s=escape_speed_mm_s,
             )
         )
         self.render_mode = None
