@@ -619,7 +619,7 @@ class FACL:
         if isinstance(fis, GridFIS):
             self.fis = fis
         elif fis is None or isinstance(fis, dict):
-            self.fis = make_fis(self.task_name, fis)
+            self.fis = make_fis(self.task_name, fis, self.task_config.version)
         else:
             raise TypeError(f"fis must be a GridFIS, a dict of peaks or None, got {type(fis)}")
         missing = [n for n in self.fis.input_names if n not in self.observation_names]

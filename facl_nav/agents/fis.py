@@ -311,6 +311,16 @@ BREAKPOINTS: dict[str, dict[str, tuple[float, ...]]] = {
     },
 }
 
+#: Peaks of version 1 of a task that differ from :data:`BREAKPOINTS` (the FACL preset of the
+#: ``-v1`` ids). Fusion fronts at 0.4 / 0.8 m: with the v1 avoidance range (0.8 m ahead) the
+#: two front sets then change over where the reward does. Measured in benchmarks/RESULTS.md
+#: ("v1 ablations"); the project's hand-written rule projected on the 216 rules (each rule
+#: electing the rule's action at its peaks) reaches 64 % on 100 held-out maps with the
+#: paper-shaped 0.5 / 1.8 m fronts and 84 % with 0.4 / 0.8 m.
+VERSION_PEAKS: dict[tuple[str, int], dict[str, tuple[float, ...]]] = {
+    ("fused", 1): {"min_d30_d10": (0.4, 0.8), "min_g10_g30": (0.4, 0.8)},
+}
+
 _LABELS = {2: ("near", "far"), 3: ("near", "medium", "far")}
 _UNITS = {"theta_rb": "rad"}
 
@@ -321,15 +331,18 @@ def _labels(name: str, m: int) -> tuple[str, ...]:
     return _LABELS[m]
 
 
-def make_fis(task: str, overrides: dict[str, Sequence[float]] | None = None) -> GridFIS:
-    """The fuzzy system of a behaviour (``goal_seeking``, ``obstacle_avoidance``, ``fused``).
+def make_fis(
+    task: str, overrides: dict[str, Sequence[float]] | None = None, version: int = 0
+) -> GridFIS:
+    """The fuzzy system of a behaviour (``goal_seeking``, ``obstacle_avoidance``, ``fused``)
+    for a task version (:data:`VERSION_PEAKS` changes some peaks of version 1).
 
     ``overrides`` maps an input name to other peaks (same unit); the number of peaks may
     differ from the paper's (labels are then ``s0, s1, ...``).
     """
     if task not in BREAKPOINTS:
         raise ValueError(f"unknown task {task!r}; allowed: {', '.join(BREAKPOINTS)}")
-    table = dict(BREAKPOINTS[task])
+    table = {**BREAKPOINTS[task], **VERSION_PEAKS.get((task, version), {})}
     for name, peaks in (overrides or {}).items():
         if name not in table:
             raise ValueError(f"task {task!r} has no input {name!r}; inputs: {', '.join(table)}")

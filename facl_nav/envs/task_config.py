@@ -103,6 +103,7 @@ VERSION_DEFAULTS: dict[tuple[str, int], dict[str, Any]] = {
         # Each departure is measured alone in benchmarks/RESULTS.md ("v1 ablations").
         "avoidance_range": (0.8, 0.45),  # avoid only near an obstacle (0.8 m ahead, 0.45 m aside)
         "goal_first": True,  # an obstacle beyond a goal ahead is not in the way
+        "min_turn_deg_s": 5.0,  # as in avoidance v1: a command nearer 0 is no turn
         "goal_reward_mode": "rotation",  # the fusion does not choose Vit: judge the turn only
         "success_reward": 10.0,  # arriving pays
         "collision_reward": -10.0,  # touching costs
