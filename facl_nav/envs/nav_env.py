@@ -74,11 +74,34 @@ translation mm/s), ``collision``, ``is_success``, ``distance_to_goal`` (m), ``re
 
 ## Version History
 - v1 (``GoalSeeking-v1``, ``ObstacleAvoidance-v1``, ``FusedNavigation-v1``): the project's
-  reading (DESIGN.md section 4b). Same observations, actions, physics and episode rules as
-  v0; the reward options default to ``VERSION_DEFAULTS[(task, 1)]`` (the single source of
-  truth: success and collision rewards, and for the fusion the rotation goal term and an
-  avoidance horizon).
-- v0: the paper's rewards to the letter (all options off). Never changed.
+  reading (DESIGN.md section 4b), whose reward optimum is the behaviour itself. Same
+  observations, actions, physics and episode rules as v0; the paper's terms stay, and v1
+  departs from them only by these named options (their values: the single table
+  :data:`facl_nav.envs.task_config.VERSION_DEFAULTS`; each one is switched off alone in the
+  ablations of benchmarks/RESULTS.md):
+
+  * goal seeking: ``idle_reward=-1`` (the paper's "still" case, 0, made standing still an
+    optimum) and ``speed_scaled_alignment=True`` (aligned and moving pays Vit / 350 mm/s
+    instead of 1, so that nothing pays creeping: arriving sooner is better).
+  * obstacle avoidance: ``min_turn_deg_s=5`` (a command nearer 0 than the smallest turn is
+    no turn: the paper paid a rotation of 0.01 deg/s as "turning away"),
+    ``escape_speed_mm_s=35`` (while the frontal law holds the robot at or under 35 mm/s,
+    only a turn that opens the front pays: the paper paid turning back and forth in a tight
+    corner) and ``collision_reward=-10``.
+  * fusion: the 0.7 / 0.3 weighting stays; ``avoidance_range=(0.8, 0.45)`` (the avoidance
+    term speaks, +-1, only with an obstacle under 0.8 m ahead or 0.45 m aside, and is 0
+    otherwise: the paper paid turning away from the nearer side at any distance),
+    ``goal_first=True`` (an obstacle beyond a goal ahead is not in the way),
+    ``min_turn_deg_s=5`` (as in avoidance), ``goal_reward_mode="rotation"`` (the fusion's
+    agent does not choose Vit, so the goal term judges the turn: +1 turning towards the
+    goal or aligned within 1 deg, -1 otherwise), ``success_reward=10`` and
+    ``collision_reward=-10`` (arriving pays, touching costs).
+  FACL's preset for the v1 ids (:data:`facl_nav.agents.facl.PRESETS`) is the paper's but
+  for goal seeking's ``s_p`` 0.3, and its fused fuzzy system has its front sets at 0.4 /
+  0.8 m (:data:`facl_nav.agents.fis.VERSION_PEAKS`).
+- v0: the paper's rewards to the letter (all options off). Never changed. Gymnasium warns
+  that a v0 id "is out of date" once v1 exists; :func:`facl_nav.register_envs` silences
+  that warning, since v0 stays a supported id.
 """
 
 from __future__ import annotations
