@@ -143,10 +143,10 @@ class NavEnv(TaskEnv):
 
     Args:
         task: ``goal_seeking``, ``obstacle_avoidance`` or ``fused`` (default ``fused``).
-        action_type, include_raw_sonar, goal_radius, avoidance_horizon, success_reward,
-            collision_reward, goal_reward_mode, close_radius: the task options (see
-            :class:`~facl_nav.envs.task_config.TaskConfig`); not given, they take the
-            defaults of ``version``.
+        action_type, **task_options: the task options, any field of
+            :class:`~facl_nav.envs.task_config.TaskConfig` (an unknown one is a
+            :class:`~facl_nav.envs.task_config.TaskConfigError` listing the allowed ones);
+            not given, they take the defaults of ``version``.
         scenario, randomize, map_options: the maps, starts and goals (module docstring).
         rays_per_beam, sonar_noise_std, sonar_dropout: the simulated sonar.
         render_mode: ``rgb_array``, ``human`` or None.
@@ -166,26 +166,14 @@ class NavEnv(TaskEnv):
         scenario: str | Mapping[str, Any] | Scenario | None = None,
         randomize: bool | None = None,
         map_options: Mapping[str, Any] | None = None,
-        include_raw_sonar: bool = VERSION_DEFAULT,
-        goal_radius: float = VERSION_DEFAULT,
-        avoidance_horizon: float | None = VERSION_DEFAULT,
-        success_reward: float = VERSION_DEFAULT,
-        collision_reward: float = VERSION_DEFAULT,
-        goal_reward_mode: str = VERSION_DEFAULT,
         rays_per_beam: int = SONAR_RAYS_PER_BEAM,
         sonar_noise_std: float = 0.0,
         sonar_dropout: float = 0.0,
         render_mode: str | None = None,
         *,
-        close_radius: float | None = VERSION_DEFAULT,
         version: int = VERSION_DEFAULT,
-        avoidance_range: tuple[float, float] | None = VERSION_DEFAULT,
-        goal_first: bool = VERSION_DEFAULT,
-        idle_reward: float = VERSION_DEFAULT,
-        speed_scaled_alignment: bool = VERSION_DEFAULT,
-        min_turn_deg_s: float = VERSION_DEFAULT,
-        escape_speed_mm_s: float | None = VERSION_DEFAULT,
         task_config: TaskConfig | Mapping[str, Any] | None = None,
+        **task_options: Any,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -198,19 +186,7 @@ class NavEnv(TaskEnv):
                 task=task,
                 version=version,
                 action_type=action_type,
-                include_raw_sonar=include_raw_sonar,
-                goal_radius=goal_radius,
-                close_radius=close_radius,
-                avoidance_horizon=avoidance_horizon,
-                success_reward=success_reward,
-                collision_reward=collision_reward,
-                goal_reward_mode=goal_reward_mode,
-                avoidance_range=avoidance_range,
-                goal_first=goal_first,
-                idle_reward=idle_reward,
-                speed_scaled_alignment=speed_scaled_alignment,
-                min_turn_deg_s=min_turn_deg_s,
-                escape_speed_mm_s=escape_speed_mm_s,
+                **task_options,
             )
         )
         self.render_mode = render_mode

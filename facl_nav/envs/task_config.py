@@ -18,9 +18,9 @@ Adding a field: (1) add it to :class:`TaskConfig` as ``name: type = VERSION_DEFA
 field existed: version 0 must not change, and a model saved before the field existed is
 read with this value, see :meth:`TaskConfig.from_dict`); (3) override it in the
 ``VERSION_DEFAULTS`` entries of version 1 where it differs; (4) check it in
-:meth:`TaskConfig._validate`; (5) pass it from the config to the task in
-:class:`facl_nav.envs.tasks.Task` and, as a keyword, through both envs' ``__init__``
-(:func:`resolve_task_config` already takes any field).
+:meth:`TaskConfig._validate`; (5) read it from ``Task.config`` in
+:class:`facl_nav.envs.tasks.Task`. Both envs take every field as a keyword
+(``**task_options``, through :func:`resolve_task_config`): nothing to add there.
 """
 
 from __future__ import annotations

@@ -89,16 +89,15 @@ class P2OSEnv(TaskEnv):
         goal: (x m, y m) in the odometry frame of each episode; required by the goal tasks
             (here or in ``reset(options={"goal": ...})``).
         action_type: ``continuous`` or ``discrete``.
-        include_raw_sonar: append the 8 raw ranges to the observation.
-        goal_radius: success radius (m).
         baud: serial speed (bits/s) for a device path.
         robot_params: override of the conversion factors (see ``params.params_for``).
         max_trans_mm_s, max_rot_deg_s: velocity clamp (mm/s, deg/s).
         link_kwargs: further :class:`~facl_nav.p2os.link.P2OSLink` arguments.
         render_mode: must be None (watch the robot).
         version: the task's reward version, 0 (the paper's) or 1 (the project's reading).
-        close_radius, avoidance_horizon, success_reward, collision_reward,
-            goal_reward_mode: the reward options, as in the simulated env.
+        **task_options: any other field of :class:`~facl_nav.envs.task_config.TaskConfig`
+            (``include_raw_sonar``, ``goal_radius``, the reward options), as in the
+            simulated env.
         task_config: a :class:`~facl_nav.envs.task_config.TaskConfig` or its dict (a saved
             model's :attr:`~facl_nav.agents.facl.FACL.task_config`), instead of the task
             arguments; a task argument given beside it must agree with it (else
@@ -117,8 +116,6 @@ class P2OSEnv(TaskEnv):
         port: str | None = None,
         goal: Sequence[float] | None = None,
         action_type: str = VERSION_DEFAULT,
-        include_raw_sonar: bool = VERSION_DEFAULT,
-        goal_radius: float = VERSION_DEFAULT,
         baud: int = DEFAULT_BAUD,
         robot_params: ParamsOverride = None,
         max_trans_mm_s: float = pioneer.MAX_TRANS_VEL_MM_S,
@@ -127,18 +124,8 @@ class P2OSEnv(TaskEnv):
         render_mode: str | None = None,
         *,
         version: int = VERSION_DEFAULT,
-        close_radius: float | None = VERSION_DEFAULT,
-        avoidance_horizon: float | None = VERSION_DEFAULT,
-        success_reward: float = VERSION_DEFAULT,
-        collision_reward: float = VERSION_DEFAULT,
-        goal_reward_mode: str = VERSION_DEFAULT,
-        avoidance_range: tuple[float, float] | None = VERSION_DEFAULT,
-        goal_first: bool = VERSION_DEFAULT,
-        idle_reward: float = VERSION_DEFAULT,
-        speed_scaled_alignment: bool = VERSION_DEFAULT,
-        min_turn_deg_s: float = VERSION_DEFAULT,
-        escape_speed_mm_s: float | None = VERSION_DEFAULT,
         task_config: TaskConfig | Mapping[str, Any] | None = None,
+        **task_options: Any,
     ) -> None:
         if render_mode is not None:
             raise ValueError("the P2OS env has no render modes: watch the robot")
@@ -153,19 +140,7 @@ class P2OSEnv(TaskEnv):
                 task=task,
                 version=version,
                 action_type=action_type,
-                include_raw_sonar=include_raw_sonar,
-                goal_radius=goal_radius,
-                close_radius=close_radius,
-                avoidance_horizon=avoidance_horizon,
-                success_reward=success_reward,
-                collision_reward=collision_reward,
-                goal_reward_mode=goal_reward_mode,
-                avoidance_range=avoidance_range,
-                goal_first=goal_first,
-                idle_reward=idle_reward,
-                speed_scaled_alignment=speed_scaled_alignment,
-                min_turn_deg_s=min_turn_deg_s,
-                escape_speed_mm_s=escape_speed_mm_s,
+                **task_options,
             )
         )
         self.render_mode = None
