@@ -56,8 +56,8 @@ def test_version_1_fusion_departs_only_by_named_options():
     v0, v1 = TaskConfig.make("fused", 0), TaskConfig.make("fused", 1)
     assert v0.avoidance_range is None and v0.goal_first is False
     changed = set(v0.differences(v1)) - {"version"}
-    assert changed and changed <= {
-        "avoidance_range", "goal_first", "goal_reward_mode", "avoidance_horizon",
+    assert changed == {
+        "avoidance_range", "goal_first", "min_turn_deg_s", "goal_reward_mode",
         "success_reward", "collision_reward",
     }  # fmt: skip
     assert TaskConfig.from_dict(v1.to_dict()) == v1
