@@ -43,7 +43,8 @@ EVAL_SEED_BASE = 100_000
 AGENTS = ("facl", "ppo", "dqn", "a2c", "sac")
 
 
-def _json_arg(text: str) -> dict[str, Any]:
+def json_object_arg(text: str) -> dict[str, Any]:
+    """argparse type: a JSON object (dict); anything else is an argparse error."""
     try:
         value = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -83,10 +84,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--seed", type=int, default=0, help="seed of the agent and the env")
     train.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder")
     train.add_argument("--scenario", default=None, help="scenario name or 'random'")
-    train.add_argument("--env-kwargs", type=_json_arg, default=None, help="JSON for gym.make")
+    train.add_argument("--env-kwargs", type=json_object_arg, default=None, help="JSON for gym.make")
     train.add_argument(
         "--params",
-        type=_json_arg,
+        type=json_object_arg,
         default=None,
         help="JSON of parameter overrides (FACL parameters, or SB3 constructor kwargs)",
     )
@@ -112,7 +113,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--episodes", type=int, default=100, help="number of episodes K")
     ev.add_argument("--seed", type=int, default=EVAL_SEED_BASE, help="seed of episode 0")
     ev.add_argument("--scenario", default=None, help="scenario name or 'random'")
-    ev.add_argument("--env-kwargs", type=_json_arg, default=None, help="JSON for gym.make")
+    ev.add_argument("--env-kwargs", type=json_object_arg, default=None, help="JSON for gym.make")
     ev.add_argument("--stochastic", action="store_true", help="keep exploration on")
     ev.add_argument("--json", type=Path, default=None, help="also write the metrics here")
     ev.set_defaults(func=eval_command)

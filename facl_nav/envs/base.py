@@ -18,6 +18,7 @@ Subclasses: :class:`facl_nav.envs.nav_env.NavEnv` (the simulated pymunk P2-DX) a
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Mapping
 from typing import Any
 
@@ -30,7 +31,7 @@ from facl_nav.envs.tasks import Command, Reading, make_task, reset_options
 _STILL = Command(0.0, 0.0)
 
 
-class TaskEnv(gym.Env):
+class TaskEnv(gym.Env, abc.ABC):
     """A task on a body: the shared ``reset``/``step`` of every facl-nav env.
 
     Attributes:
@@ -62,14 +63,14 @@ class TaskEnv(gym.Env):
         return self.task.config
 
     # --- body hooks ------------------------------------------------------------------------
+    @abc.abstractmethod
     def _start_episode(self, options: dict[str, Any]) -> tuple[Reading, np.ndarray | None]:
         """Start an episode; returns the first reading and the goal (None: no goal)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def _execute(self, command: Command) -> tuple[Command, Reading]:
         """Run ``command`` for one control period; returns the command as executed and
         the reading at the end of the period."""
-        raise NotImplementedError
 
     def _on_terminated(self) -> None:
         """Called when a step terminates the episode (collision or goal)."""

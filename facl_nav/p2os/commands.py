@@ -21,6 +21,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from facl_nav.agents.commands import json_object_arg
 from facl_nav.envs import pioneer
 from facl_nav.p2os.params import ROBOT_PARAMS
 from facl_nav.p2os.protocol import DEFAULT_BAUD
@@ -46,16 +47,6 @@ def _rate(text: str) -> float:
     value = float(text)
     if not 0.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError(f"a rate is in [0, 1], got {text}")
-    return value
-
-
-def _json_object(text: str) -> dict[str, Any]:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise argparse.ArgumentTypeError(f"not valid JSON: {exc}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError("expected a JSON object, e.g. '{\"goal_radius\": 0.5}'")
     return value
 
 
@@ -143,7 +134,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     run.add_argument(
         "--env-kwargs",
-        type=_json_object,
+        type=json_object_arg,
         default=None,
         help="JSON of further P2OS env kwargs; task options must agree with the model's",
     )
