@@ -312,13 +312,18 @@ BREAKPOINTS: dict[str, dict[str, tuple[float, ...]]] = {
 }
 
 #: Peaks of version 1 of a task that differ from :data:`BREAKPOINTS` (the FACL preset of the
-#: ``-v1`` ids). Fusion fronts at 0.4 / 0.8 m: with the v1 avoidance range (0.8 m ahead) the
-#: two front sets then change over where the reward does. Measured in benchmarks/RESULTS.md
-#: ("v1 ablations"); the project's hand-written rule projected on the 216 rules (each rule
-#: electing the rule's action at its peaks) reaches 64 % on 100 held-out maps with the
-#: paper-shaped 0.5 / 1.8 m fronts and 84 % with 0.4 / 0.8 m.
+#: ``-v1`` ids), each measured in benchmarks/RESULTS.md (issue-12 ablations). Fusion fronts
+#: at 0.4 / 0.8 m: with the v1 avoidance range (0.8 m ahead) the two front sets change over
+#: where the reward does; the project's hand-written rule projected on the 216 rules (each
+#: rule electing the rule's action at its peaks) reaches 64 % on 100 held-out maps with the
+#: paper-shaped 0.5 / 1.8 m fronts and 84 % with 0.4 / 0.8 m. Fusion bearing sets at -25 /
+#: 0 / 25 deg instead of 45: the turn towards the goal saturates at 25 deg of bearing.
 VERSION_PEAKS: dict[tuple[str, int], dict[str, tuple[float, ...]]] = {
-    ("fused", 1): {"min_d30_d10": (0.4, 0.8), "min_g10_g30": (0.4, 0.8)},
+    ("fused", 1): {
+        "min_d30_d10": (0.4, 0.8),
+        "min_g10_g30": (0.4, 0.8),
+        "theta_rb": (-25 * _DEG, 0.0, 25 * _DEG),
+    },
 }
 
 _LABELS = {2: ("near", "far"), 3: ("near", "medium", "far")}
