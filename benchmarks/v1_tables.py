@@ -31,6 +31,7 @@ ABLATIONS = {
     "fused_no_collision": ("fused", "`collision_reward=0`"),
     "fused_no_min_turn": ("fused", "`min_turn_deg_s=0`"),
     "fused_paper_fronts": ("fused", "fused fronts at the v0 peaks 0.5 / 1.8 m (FACL preset)"),
+    "fused_paper_bearing": ("fused", "fused bearing sets at the v0 peaks +-45 deg (FACL preset)"),
     "goal_no_idle": ("goal", "`idle_reward=0` (the paper's still case)"),
     "goal_no_speed_scale": ("goal", "`speed_scaled_alignment=False`"),
     "goal_paper_s_p": ("goal", "`s_p=0.1` (the paper's, FACL preset)"),

@@ -98,7 +98,7 @@ translation mm/s), ``collision``, ``is_success``, ``distance_to_goal`` (m), ``re
     ``collision_reward=-10`` (arriving pays, touching costs).
   FACL's preset for the v1 ids (:data:`facl_nav.agents.facl.PRESETS`) is the paper's but
   for goal seeking's ``s_p`` 0.3, and its fused fuzzy system has its front sets at 0.4 /
-  0.8 m (:data:`facl_nav.agents.fis.VERSION_PEAKS`).
+  0.8 m and its bearing sets at -25 / 0 / 25 deg (:data:`facl_nav.agents.fis.VERSION_PEAKS`).
 - v0: the paper's rewards to the letter (all options off). Never changed. Gymnasium warns
   that a v0 id "is out of date" once v1 exists; :func:`facl_nav.register_envs` silences
   that warning, since v0 stays a supported id.
