@@ -128,3 +128,23 @@ def test_v1_defaults_are_the_named_departures():
         assert (v0.idle_reward, v0.min_turn_deg_s, v0.escape_speed_mm_s) == (0.0, 0.0, None)
     with pytest.raises(TaskConfigError, match="min_turn_deg_s must be a finite number >= 0"):
         TaskConfig.make("obstacle_avoidance", min_turn_deg_s=-1.0)
+
+
+def test_facl_takes_the_preset_of_the_env_id(tmp_path):
+    import gymnasium as gym
+
+    import facl_nav  # noqa: F401
+    from facl_nav.agents.facl import FACL
+
+    assert FACL(gym.make("facl_nav/GoalSeeking-v1"), seed=0).params.s_p == 0.3
+    assert FACL(gym.make("facl_nav/GoalSeeking-v0"), seed=0).params.s_p == 0.1
+    fused = FACL(gym.make("facl_nav/FusedNavigation-v1"), seed=0)
+    peaks = {p.name: p.peaks for p in fused.fis.partitions}
+    assert fused.fis.n_rules == 216 and peaks["min_d30_d10"] == (0.4, 0.8)
+    assert peaks["theta_rb"] == pytest.approx((-math.radians(25), 0.0, math.radians(25)))
+    assert (fused.params.theta, fused.params.s_p) == (20.0, 0.9)  # the paper's fusion values
+    paper = FACL(gym.make("facl_nav/FusedNavigation-v0"), seed=0)
+    assert {p.name: p.peaks for p in paper.fis.partitions}["min_d30_d10"] == (0.5, 1.8)
+    loaded = FACL.load(fused.save(tmp_path / "fused.npz"))
+    assert {p.name: p.peaks for p in loaded.fis.partitions} == peaks
+    assert loaded.task_config == fused.task_config and loaded.task_config.version == 1
