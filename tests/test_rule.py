@@ -92,7 +92,7 @@ def test_bench_and_eval_take_the_rule(tmp_path, capsys):
     argv += ["--seeds", "1", "--steps", "200", "--eval-every", "200", "--eval-episodes", "2"]
     assert main([*argv, "--out", str(out), "--workers", "1"]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert "rule" in json.dumps(summary["agents"] if "agents" in summary else summary)
+    assert summary["agents"] == ["facl", "rule"]
     records = [json.loads(p.read_text()) for p in (out / "runs").glob("*.json")]
     rule = [r for r in records if r["spec"]["agent"] == "rule"]
     assert len(rule) == 1 and rule[0]["status"] == "ok"

@@ -61,9 +61,7 @@ def test_version_1_fusion_departs_only_by_named_options():
         "success_reward", "collision_reward",
     }  # fmt: skip
     assert TaskConfig.from_dict(v1.to_dict()) == v1
-    assert v1.to_dict()["avoidance_range"] == list(v1.avoidance_range or []) or (
-        v1.avoidance_range is None
-    )
+    assert v1.to_dict()["avoidance_range"] == [0.8, 0.45]  # JSON-plain, a tuple in the config
 
 
 @pytest.mark.parametrize("bad", [(0.8,), (0.8, -1.0), (0.8, float("nan")), "far", 3])

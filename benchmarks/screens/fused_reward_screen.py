@@ -29,11 +29,6 @@ import gymnasium as gym
 import numpy as np
 
 
-def groups_of(sonar):
-    s = list(sonar)
-    return [min(s[7], s[6]), min(s[5], s[4]), min(s[3], s[2]), min(s[0], s[1])]
-
-
 class Rew(gym.Wrapper):
     def __init__(self, env, cfg):
         super().__init__(env)

@@ -559,6 +559,21 @@ class _PsiStream:
         return psi
 
 
+def observation_batch(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
+    """``(batch (n, dim) float64, whether one observation (dim,) was given)``, for the
+    ``predict`` of every facl-nav policy; a wrong shape or a NaN is a ValueError."""
+    obs = np.asarray(observation, dtype=np.float64)
+    single = obs.ndim == 1
+    batch = obs.reshape(1, -1) if single else obs
+    if batch.ndim != 2 or batch.shape[1] != dim:
+        raise ValueError(
+            f"expected an observation of shape ({dim},) or (n, {dim}), got {obs.shape}"
+        )
+    if not np.all(np.isfinite(batch)):
+        raise ValueError("the observation has a NaN or infinite entry")
+    return batch, single
+
+
 class FACLFileError(ValueError):
     """A file that is not a FACL model, is corrupt, or was made for another env."""
 
@@ -830,16 +845,7 @@ class FACL:
         ``(action, state)`` with action ``(act_dim,)`` or ``(n, act_dim)`` float32 and
         ``state`` passed through (FACL has no recurrent state). Nothing is learned.
         """
-        obs = np.asarray(observation, dtype=np.float64)
-        dim = len(self.observation_names)
-        single = obs.ndim == 1
-        batch = obs.reshape(1, -1) if single else obs
-        if batch.ndim != 2 or batch.shape[1] != dim:
-            raise ValueError(
-                f"expected an observation of shape ({dim},) or (n, {dim}), got {obs.shape}"
-            )
-        if not np.all(np.isfinite(batch)):
-            raise ValueError("the observation has a NaN or infinite entry")
+        batch, single = observation_batch(observation, len(self.observation_names))
         f, a = self.fis, self.arrays
         rules = np.zeros(f.n_slots, dtype=np.int64)
         phi = np.zeros(f.n_slots)

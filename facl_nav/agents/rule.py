@@ -27,6 +27,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from facl_nav.agents.facl import observation_batch
 from facl_nav.envs.tasks import MAX_TRANSLATION_MM_S, Task
 
 #: Front and side distances (m) under which the rule avoids. DESIGN.md's reference rule
@@ -71,7 +72,8 @@ class ReactiveRule:
         self.aligned = math.radians(aligned_deg)
         self.top_rot = max(task.rotations_deg_s)
         names = task.observation_names
-        self._groups = [names.index(n) for n in names[:4]] if task.uses_sonar else None
+        # The task puts its 4 sonar groups first (Task.observation_names).
+        self._groups = (0, 1, 2, 3) if task.uses_sonar else None
         self._goal = (names.index("theta_rb"), names.index("rho_b")) if task.uses_goal else None
 
     def command(self, obs: np.ndarray) -> tuple[float, float]:
@@ -103,15 +105,9 @@ class ReactiveRule:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         """The action for one observation or a batch ``(n, obs_dim)`` (SB3's shape)."""
-        obs = np.asarray(observation, dtype=np.float64)
-        dim = self.task.observation_space.shape[0]
-        batch = obs.reshape(1, -1) if obs.ndim == 1 else obs
-        if batch.ndim != 2 or batch.shape[1] != dim:
-            raise ValueError(
-                f"expected an observation of shape ({dim},) or (n, {dim}), got {obs.shape}"
-            )
+        batch, single = observation_batch(observation, self.task.observation_space.shape[0])
         actions = np.stack([self.task.command_to_action(*self.command(row)) for row in batch])
-        return (actions[0] if obs.ndim == 1 else actions), state
+        return (actions[0] if single else actions), state
 
     def __repr__(self) -> str:
         return f"ReactiveRule({self.task.name}, front {self.front_m} m, side {self.side_m} m)"

@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from facl_nav.envs.task_config import TaskConfig
+from facl_nav.envs.task_config import TaskConfig, resolve_task_config
 from facl_nav.envs.tasks import Command, Reading, make_task, reset_options
 
 _STILL = Command(0.0, 0.0)
@@ -46,8 +46,13 @@ class TaskEnv(gym.Env, abc.ABC):
     #: The keys ``reset(options=...)`` accepts.
     reset_option_keys: tuple[str, ...] = ()
 
-    def __init__(self, task_config: TaskConfig) -> None:
-        self.task = make_task(task_config)
+    def __init__(
+        self, task_config: TaskConfig | Mapping[str, Any] | None = None, **given: Any
+    ) -> None:
+        """The task of ``task_config`` and the task arguments ``given`` (``task``,
+        ``version``, any option), merged and checked by
+        :func:`~facl_nav.envs.task_config.resolve_task_config`."""
+        self.task = make_task(resolve_task_config(task_config, **given))
         self.observation_space = self.task.observation_space
         self.action_space = self.task.action_space
         self.goal: np.ndarray | None = None

@@ -124,7 +124,7 @@ from facl_nav.envs.scenarios import (
     random_cluttered,
     sample_start_goal,
 )
-from facl_nav.envs.task_config import VERSION_DEFAULT, TaskConfig, resolve_task_config
+from facl_nav.envs.task_config import VERSION_DEFAULT, TaskConfig
 from facl_nav.envs.tasks import Command, Reading
 from facl_nav.envs.world import World
 
@@ -181,13 +181,7 @@ class NavEnv(TaskEnv):
                 f" got {render_mode!r}"
             )
         super().__init__(
-            resolve_task_config(
-                task_config,
-                task=task,
-                version=version,
-                action_type=action_type,
-                **task_options,
-            )
+            task_config, task=task, version=version, action_type=action_type, **task_options
         )
         self.render_mode = render_mode
         spec = _DEFAULT_SCENARIO[self.task.name] if scenario is None else scenario

@@ -61,7 +61,7 @@ import numpy as np
 
 from facl_nav.envs import pioneer
 from facl_nav.envs.base import TaskEnv
-from facl_nav.envs.task_config import VERSION_DEFAULT, TaskConfig, resolve_task_config
+from facl_nav.envs.task_config import VERSION_DEFAULT, TaskConfig
 from facl_nav.envs.tasks import Command, Reading
 from facl_nav.p2os.link import LinkState, P2OSLink
 from facl_nav.p2os.params import ParamsOverride
@@ -135,13 +135,7 @@ class P2OSEnv(TaskEnv):
                 "socket://127.0.0.1:8101"
             )
         super().__init__(
-            resolve_task_config(
-                task_config,
-                task=task,
-                version=version,
-                action_type=action_type,
-                **task_options,
-            )
+            task_config, task=task, version=version, action_type=action_type, **task_options
         )
         self.render_mode = None
         self.port = port
