@@ -66,7 +66,20 @@ reset, options in ``map_options``). ``randomize=True`` draws a new start and goa
 space at each reset. Defaults: goal seeking ``open_field`` with ``randomize=True`` (a given
 scenario keeps its own start and goal unless ``randomize=True``); avoidance and fusion
 ``random``. ``reset(options={"scenario": ..., "start": [x, y, theta],
-"goal": [x, y]})`` overrides these for one episode.
+"goal": [x, y]})`` overrides these for one episode. A start and goal drawn at reset are
+drawn again until a path wide enough for the robot joins them; a start and goal given
+together that no such path joins, or one given alone that is walled in, are refused
+(:class:`~facl_nav.envs.scenarios.UnreachableError`).
+
+## Bad input
+Every option is checked when the env is made, and ``reset`` and ``step`` check what they
+are given: a wrong type, NaN, an infinity or a value out of range is a ValueError (an
+:class:`~facl_nav.envs.checks.OptionError`, a
+:class:`~facl_nav.envs.task_config.TaskConfigError`, a
+:class:`~facl_nav.envs.scenarios.ScenarioError`) whose message names the option, what it got
+and what is allowed, e.g. ``sonar_noise_std must be a finite number >= 0 (m), got nan``.
+``reset(options=...)`` takes None or a dict of the keys above; a discrete action is one
+integer (an integer dtype, or a float with no fraction) in range.
 
 ## info (at reset and every step)
 ``pose`` (x m, y m, theta rad), ``sonar`` (8 ranges, m), ``command`` (rotation deg/s,
@@ -114,12 +127,13 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.envs.base import TaskEnv
+from facl_nav.envs.checks import flag
 from facl_nav.envs.pioneer import CONTROL_PERIOD, SONAR_RAYS_PER_BEAM
-from facl_nav.envs.planning import OccupancyGrid
 from facl_nav.envs.scenarios import (
-    START_CLEARANCE,
     Scenario,
     ScenarioError,
+    UnreachableError,
+    check_map_options,
     get_scenario,
     random_cluttered,
     sample_start_goal,
@@ -136,6 +150,8 @@ _DEFAULT_SCENARIO = {
 _RESET_OPTIONS = ("scenario", "start", "goal")
 #: Smallest start-goal distance (m) of randomised episodes.
 MIN_START_GOAL_DISTANCE = 1.5
+#: Start-goal pairs drawn at a reset before giving up on finding one joined by a path.
+MAX_DRAWS = 100
 
 
 class NavEnv(TaskEnv):
@@ -184,21 +200,18 @@ class NavEnv(TaskEnv):
             task_config, task=task, version=version, action_type=action_type, **task_options
         )
         self.render_mode = render_mode
+        # Every option is checked here, before any map is built (World checks them again).
+        self._world_kwargs = World.check_options(rays_per_beam, sonar_noise_std, sonar_dropout)
+        self.map_options = check_map_options(map_options)
+        randomize = flag(randomize, "randomize", none="the default")
         spec = _DEFAULT_SCENARIO[self.task.name] if scenario is None else scenario
         self._random_maps = isinstance(spec, str) and spec == "random"
         self._fixed_scenario = None if self._random_maps else get_scenario(spec)
-        self.map_options = dict(map_options or {})
         if self._random_maps:
             random_cluttered(np.random.default_rng(0), **self.map_options)  # check options now
         if randomize is None:  # random starts and goals for goal seeking's default field
             randomize = scenario is None and self.task.name == "goal_seeking"
-        self.randomize = bool(randomize)
-        self._world_kwargs = {
-            "rays_per_beam": rays_per_beam,
-            "sonar_noise_std": sonar_noise_std,
-            "sonar_dropout": sonar_dropout,
-        }
-        self._start_grid: OccupancyGrid | None = None
+        self.randomize = randomize
         self.world: World | None = None
         self.scenario: Scenario | None = None
         self._renderer = None
@@ -216,26 +229,39 @@ class NavEnv(TaskEnv):
         else:
             scenario = self._fixed_scenario
             if self.randomize:
-                if self._start_grid is None:
-                    self._start_grid = OccupancyGrid(scenario, clearance=START_CLEARANCE)
-                drawn = sample_start_goal(
-                    scenario, self.np_random, MIN_START_GOAL_DISTANCE, grid=self._start_grid
-                )
-                if drawn is None:
-                    raise ScenarioError(f"no free start and goal in scenario {scenario.name!r}")
-                scenario = scenario.with_start_goal(*drawn)
+                scenario = self._draw(scenario, None, None)
         if "start" in options or "goal" in options:
             scenario = scenario.with_start_goal(
                 options.get("start", scenario.start), options.get("goal", scenario.goal)
             )
         if scenario.start is None or (scenario.goal is None and self.task.uses_goal):
-            drawn = sample_start_goal(scenario, self.np_random, MIN_START_GOAL_DISTANCE)
-            if drawn is None:
-                raise ScenarioError(f"no free start and goal in scenario {scenario.name!r}")
-            scenario = scenario.with_start_goal(
-                scenario.start or drawn[0], scenario.goal or drawn[1]
-            )
+            scenario = self._draw(scenario, scenario.start, scenario.goal)
         return scenario
+
+    def _draw(
+        self,
+        scenario: Scenario,
+        start: tuple[float, float, float] | None,
+        goal: tuple[float, float] | None,
+    ) -> Scenario:
+        """``scenario`` with ``start`` and ``goal``, each one that is None drawn in free
+        space (:func:`~facl_nav.envs.scenarios.sample_start_goal`), drawn again until a
+        path joins them (at most :data:`MAX_DRAWS` draws, else :class:`ScenarioError`)."""
+        for _ in range(MAX_DRAWS):
+            drawn = sample_start_goal(
+                scenario, self.np_random, MIN_START_GOAL_DISTANCE, grid=scenario.start_grid
+            )
+            if drawn is None:
+                break
+            try:
+                return scenario.with_start_goal(start or drawn[0], goal or drawn[1])
+            except UnreachableError:
+                continue  # drawn in another free region than its partner
+        raise ScenarioError(
+            f"no start and goal joined by a path in scenario {scenario.name!r} after "
+            f"{MAX_DRAWS} draws (start {start}, goal {goal}; None: drawn); give both, or a "
+            "map whose free space is one region"
+        )
 
     def _start_episode(self, options: dict[str, Any]) -> tuple[Reading, np.ndarray | None]:
         scenario = self._episode_scenario(options)

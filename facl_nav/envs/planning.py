@@ -65,14 +65,24 @@ class OccupancyGrid:
                         best, best_d = (r, c), d
         return best
 
-    def connected(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
-        """Is there an 8-connected free path between the cells of points a and b?"""
-        ca, cb = self.nearest_free(a), self.nearest_free(b)
-        if ca is None or cb is None:
-            return False
+    @property
+    def labels(self) -> np.ndarray:
+        """The free regions: an int array of the grid's shape, 0 on occupied cells and on
+        free cells the number (1, 2, ...) of their 8-connected region."""
         if self._labels is None:
             self._labels, _ = ndimage.label(self.free, structure=np.ones((3, 3)))
-        return bool(self._labels[ca] == self._labels[cb] and self._labels[ca] != 0)
+        return self._labels
+
+    def region(self, xy: tuple[float, float] | np.ndarray) -> int:
+        """The number of the free region holding the point's nearest free cell
+        (:meth:`nearest_free`), or 0 if no free cell lies within one robot radius."""
+        cell = self.nearest_free(xy)
+        return 0 if cell is None else int(self.labels[cell])
+
+    def connected(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
+        """Is there an 8-connected free path between the cells of points a and b?"""
+        ra = self.region(a)
+        return ra != 0 and ra == self.region(b)
 
     def shortest_path_length(self, a: tuple[float, float], b: tuple[float, float]) -> float:
         """Length (m) of the shortest 8-connected free path from a to b (inf if none).

@@ -9,21 +9,30 @@ A scenario is plain data (metres, radians)::
 
 The bounds are walls. :func:`get_scenario` accepts a name from :data:`SCENARIOS`, such a
 dict, or a :class:`Scenario`, and refuses a bad one with a :class:`ScenarioError` that says
-which part is wrong.
+which part is wrong. Beyond each part's own checks (finite numbers, simple polygons inside
+the bounds, points in free space), a start and a goal given together must be connected on
+the map inflated by the robot radius (:meth:`facl_nav.envs.planning.OccupancyGrid.connected`),
+and a start or a goal given alone must have room around it where the other can be drawn at
+reset; a walled-in point is an :class:`UnreachableError`.
 """
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from facl_nav.envs import geometry
+from facl_nav.envs.checks import OptionError, finite_number, whole_number
 from facl_nav.envs.pioneer import RADIUS
+
+if TYPE_CHECKING:
+    from facl_nav.envs.planning import OccupancyGrid
 
 #: Largest side of a map (m); keeps the goal distance inside its observation bound.
 MAX_MAP_SIDE = 20.0
@@ -35,6 +44,10 @@ START_CLEARANCE = RADIUS + 0.05
 
 class ScenarioError(ValueError):
     """A scenario that cannot be used; the message names the part that is wrong."""
+
+
+class UnreachableError(ScenarioError):
+    """A start or goal walled in: no path wide enough for the robot joins it to the other."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,11 +87,43 @@ class Scenario:
         """Distance (m) from the point to the nearest wall or obstacle edge."""
         return float(geometry.point_segments_distance(x, y, self.segments))
 
+    @cached_property
+    def grid(self) -> OccupancyGrid:
+        """The free-space grid inflated by the robot radius: where the robot's centre fits,
+        the grid of path search and reachability."""
+        from facl_nav.envs.planning import OccupancyGrid
+
+        return OccupancyGrid(self)
+
+    @cached_property
+    def start_grid(self) -> OccupancyGrid:
+        """The free-space grid inflated by :data:`START_CLEARANCE`: where starts and goals
+        are drawn at reset."""
+        from facl_nav.envs.planning import OccupancyGrid
+
+        return OccupancyGrid(self, clearance=START_CLEARANCE)
+
     def with_start_goal(
         self, start: tuple[float, float, float] | None, goal: tuple[float, float] | None
     ) -> Scenario:
-        """The same map with another start and goal (validated)."""
-        return from_dict({**self.to_dict(), "start": start, "goal": goal}, name=self.name)
+        """The same map with another start and goal, checked against it.
+
+        Raises :class:`ScenarioError` for a point that is not finite, outside the bounds,
+        in or too near an obstacle, and :class:`UnreachableError` for one walled in (see
+        the module docstring). The new scenario shares this one's map arrays and grids.
+        """
+        start = None if start is None else _finite_vector(start, 3, "start")
+        goal = None if goal is None else _finite_vector(goal, 2, "goal")
+        if start is not None:
+            _check_point(self, start[0], start[1], "start", START_CLEARANCE)
+        if goal is not None:
+            _check_point(self, goal[0], goal[1], "goal", 0.0)
+        _check_reachable(self, start, goal)
+        scenario = Scenario(self.bounds, self.obstacles, start, goal, self.name)
+        for cached in ("segments", "grid", "start_grid"):
+            if cached in self.__dict__:
+                scenario.__dict__[cached] = self.__dict__[cached]
+        return scenario
 
     def to_dict(self) -> dict[str, Any]:
         """The plain-data form accepted by :func:`get_scenario`."""
@@ -122,15 +167,9 @@ def _validate_polygon(raw: Any, k: int, bounds: tuple[float, ...]) -> np.ndarray
     area = 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
     if abs(area) < 1e-6:
         raise ScenarioError(f"{what} is degenerate: its area is {abs(area):.3g} m^2")
-    n = len(poly)
-    for i in range(n):
-        a, b = poly[i], poly[(i + 1) % n]
-        for j in range(i + 1, n):
-            if j == i or (j + 1) % n == i or j == (i + 1) % n:
-                continue  # adjacent edges share a vertex
-            c, d = poly[j], poly[(j + 1) % n]
-            if geometry.segments_intersect(*a, *b, *c, *d):
-                raise ScenarioError(f"{what} is self-intersecting: edge {i} crosses edge {j}")
+    i, j, _ = geometry.polygon_self_intersection(np.ascontiguousarray(poly))
+    if i >= 0:
+        raise ScenarioError(f"{what} is self-intersecting: edge {i} crosses edge {j}")
     xmin, ymin, xmax, ymax = bounds
     if np.any((x < xmin) | (x > xmax) | (y < ymin) | (y > ymax)):
         raise ScenarioError(f"{what} has a vertex outside the bounds {list(bounds)}")
@@ -165,16 +204,7 @@ def from_dict(data: Mapping[str, Any], name: str = "custom") -> Scenario:
         raise ScenarioError("obstacles must be a list of polygons")
     obstacles = tuple(_validate_polygon(p, k, bounds) for k, p in enumerate(raw_obstacles))
     scenario = Scenario(bounds=bounds, obstacles=obstacles, name=name)
-
-    start = data.get("start")
-    if start is not None:
-        start = _finite_vector(start, 3, "start")
-        _check_point(scenario, start[0], start[1], "start", START_CLEARANCE)
-    goal = data.get("goal")
-    if goal is not None:
-        goal = _finite_vector(goal, 2, "goal")
-        _check_point(scenario, goal[0], goal[1], "goal", 0.0)
-    return Scenario(bounds=bounds, obstacles=obstacles, start=start, goal=goal, name=name)
+    return scenario.with_start_goal(data.get("start"), data.get("goal"))
 
 
 def _check_point(scenario: Scenario, x: float, y: float, what: str, clearance: float) -> None:
@@ -190,6 +220,43 @@ def _check_point(scenario: Scenario, x: float, y: float, what: str, clearance: f
     if gap <= max(clearance, 1e-3):
         where = "in a wall" if clearance == 0 else f"within {clearance:.2f} m of a wall or obstacle"
         raise ScenarioError(f"{what} ({x:.3g}, {y:.3g}) is {where} (clearance {gap:.3f} m)")
+
+
+def _xy(point: tuple[float, ...]) -> str:
+    return f"({point[0]:.3g}, {point[1]:.3g})"
+
+
+def _check_reachable(
+    scenario: Scenario,
+    start: tuple[float, float, float] | None,
+    goal: tuple[float, float] | None,
+) -> None:
+    """Refuse a walled-in start or goal on the scenario's map (:class:`UnreachableError`).
+
+    Both given: they must be connected on :attr:`Scenario.grid`. One given alone: the free
+    region it lies in must hold a cell of :attr:`Scenario.start_grid`, where the other is
+    drawn at reset.
+    """
+    if start is None and goal is None:
+        return
+    grid = scenario.grid
+    if start is not None and goal is not None:
+        if not grid.connected(start[:2], goal):
+            raise UnreachableError(
+                f"goal {_xy(goal)} cannot be reached from start {_xy(start)}: walls and "
+                f"obstacles leave no way between them as wide as the robot ({2 * RADIUS:.2f} m);"
+                " allowed: a start and a goal in one free region"
+            )
+        return
+    what, point, other = ("start", start, "goal") if goal is None else ("goal", goal, "start")
+    label = grid.region(point[:2])
+    room = scenario.start_grid.free & (grid.labels == label) if label else None
+    if room is None or not room.any():
+        raise UnreachableError(
+            f"{what} {_xy(point)} is walled in: the free region around it has no room for "
+            f"a {other} (a point {START_CLEARANCE:.2f} m clear of every wall); allowed: a "
+            f"{what} in a free region where a {other} can be drawn, or give the {other} too"
+        )
 
 
 # --- the library -------------------------------------------------------------------------
@@ -318,8 +385,9 @@ def random_cluttered(
     space at least ``min_start_goal`` metres apart, and the map is kept only if a path search
     on the map inflated by the robot radius connects them, so the goal is provably reachable.
     """
-    if not (MIN_MAP_SIDE <= size <= MAX_MAP_SIDE):
-        raise ValueError(f"size must be in [{MIN_MAP_SIDE}, {MAX_MAP_SIDE}] m, got {size}")
+    size, n_obstacles, concave_fraction, min_start_goal, max_tries = _generator_args(
+        size, n_obstacles, concave_fraction, min_start_goal, max_tries
+    ).values()
     from facl_nav.envs.planning import OccupancyGrid
 
     bounds = (0.0, 0.0, float(size), float(size))
@@ -345,6 +413,64 @@ def random_cluttered(
         if grid.connected(start[:2], goal):
             return Scenario(bounds, tuple(polys), start, goal, name="random")
     raise RuntimeError(f"no reachable random map after {max_tries} tries; lower n_obstacles")
+
+
+def _generator_args(
+    size: Any,
+    n_obstacles: Any,
+    concave_fraction: Any,
+    min_start_goal: Any,
+    max_tries: Any,
+    where: str = "{}",
+) -> dict[str, Any]:
+    """The arguments of :func:`random_cluttered` normalised, or an
+    :class:`~facl_nav.envs.checks.OptionError` naming the bad one and what is allowed
+    (``where`` formats the name, e.g. ``"map_options[{!r}]"``)."""
+    size = finite_number(size, where.format("size"), low=MIN_MAP_SIDE, high=MAX_MAP_SIDE, unit="m")
+    diagonal = round(math.hypot(size, size), 3)
+    return {
+        "size": size,
+        "n_obstacles": whole_number(n_obstacles, where.format("n_obstacles"), low=0),
+        "concave_fraction": finite_number(
+            concave_fraction, where.format("concave_fraction"), low=0, high=1, unit="a fraction"
+        ),
+        "min_start_goal": finite_number(
+            min_start_goal,
+            where.format("min_start_goal"),
+            low=0,
+            high=diagonal,
+            unit="m, at most the map's diagonal",
+        ),  # fmt: skip
+        "max_tries": whole_number(max_tries, where.format("max_tries"), low=1),
+    }
+
+
+#: The keys of ``map_options``: the keyword arguments of :func:`random_cluttered`.
+MAP_OPTIONS: tuple[str, ...] = (
+    "size", "n_obstacles", "concave_fraction", "min_start_goal", "max_tries",
+)  # fmt: skip
+
+
+def check_map_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``map_options`` of an env (keyword arguments of :func:`random_cluttered`) as a dict,
+    each value checked; None is no option. A non-mapping, an unknown key or a bad value is
+    an :class:`~facl_nav.envs.checks.OptionError` naming it and what is allowed."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise OptionError(
+            f"map_options must be a dict of {', '.join(MAP_OPTIONS)} (or None), got "
+            f"{type(options).__name__} {options!r}"
+        )
+    unknown = sorted(map(str, set(options) - set(MAP_OPTIONS)))
+    if unknown:
+        raise OptionError(f"unknown map_options {unknown}; allowed: {', '.join(MAP_OPTIONS)}")
+    defaults = {
+        k: p.default for k, p in inspect.signature(random_cluttered).parameters.items()
+        if k in MAP_OPTIONS
+    }  # fmt: skip
+    _generator_args(**{**defaults, **options}, where="map_options[{!r}]")
+    return dict(options)
 
 
 def sample_start_goal(

@@ -17,6 +17,7 @@ import numpy as np
 import pymunk
 
 from facl_nav.envs import geometry
+from facl_nav.envs.checks import finite_number, whole_number
 from facl_nav.envs.pioneer import (
     MASS,
     RADIUS,
@@ -52,20 +53,31 @@ class World:
         sonar_noise_std: float = 0.0,
         sonar_dropout: float = 0.0,
     ) -> None:
-        if int(rays_per_beam) < 1:
-            raise ValueError(f"rays_per_beam must be >= 1, got {rays_per_beam}")
-        if sonar_noise_std < 0:
-            raise ValueError(f"sonar_noise_std must be >= 0 m, got {sonar_noise_std}")
-        if not 0.0 <= sonar_dropout <= 1.0:
-            raise ValueError(f"sonar_dropout must be in [0, 1], got {sonar_dropout}")
+        options = self.check_options(rays_per_beam, sonar_noise_std, sonar_dropout)
         self.scenario = scenario
         self.segments = scenario.segments
-        self.sonar_noise_std = float(sonar_noise_std)
-        self.sonar_dropout = float(sonar_dropout)
-        n = int(rays_per_beam)
+        self.sonar_noise_std = options["sonar_noise_std"]
+        self.sonar_dropout = options["sonar_dropout"]
+        n = options["rays_per_beam"]
         half = SONAR_BEAM_WIDTH / 2
         self.ray_offsets = np.linspace(-half, half, n) if n > 1 else np.zeros(1)
         self._build_space()
+
+    @staticmethod
+    def check_options(
+        rays_per_beam: Any, sonar_noise_std: Any, sonar_dropout: Any
+    ) -> dict[str, Any]:
+        """The sonar options normalised (an int and two floats), or
+        :class:`~facl_nav.envs.checks.OptionError` naming the bad one and what is allowed:
+        ``rays_per_beam`` an integer >= 1, ``sonar_noise_std`` a finite number >= 0 (m),
+        ``sonar_dropout`` a finite number in [0, 1]."""
+        return {
+            "rays_per_beam": whole_number(rays_per_beam, "rays_per_beam", low=1),
+            "sonar_noise_std": finite_number(sonar_noise_std, "sonar_noise_std", low=0, unit="m"),
+            "sonar_dropout": finite_number(
+                sonar_dropout, "sonar_dropout", low=0, high=1, unit="a probability"
+            ),
+        }
 
     def _build_space(self) -> None:
         space = pymunk.Space()
