@@ -16,6 +16,7 @@ import pytest
 import facl_nav  # noqa: F401  (registers the env ids)
 from facl_nav.bench import agents as bench_agents
 from facl_nav.bench.benchmark import run_benchmark
+from facl_nav.bench.records import RecordWarning
 from facl_nav.bench.runner import RunSpec, execute_run
 from facl_nav.bench.sweep import load_record, runs_dir, write_json_atomic
 
@@ -161,7 +162,8 @@ def test_crashed_run_is_reported_and_the_others_go_on(
     assert "## Failed runs" in report and "scripted crash of seed 1" in report
     # A crashed run is not finished: the next sweep executes it again.
     scripted.clear()
-    again = _bench(tmp_path)
+    with pytest.warns(RecordWarning, match="its status is 'error'.*scripted crash of seed 1"):
+        again = _bench(tmp_path)
     assert len(again.sweep.skipped) == 2 and again.sweep.executed == [failed["run_id"]]
     assert again.summary["runs"]["failed"] == []
 
@@ -182,7 +184,10 @@ def test_resume_after_an_interrupted_sweep(scripted: dict[int, str], tmp_path: P
     (runs_dir(tmp_path) / corrupt).write_text('{"status": "ok", ')
 
     scripted.clear()
-    second = _bench(tmp_path, seeds=4)
+    with pytest.warns(RecordWarning, match=f"run {corrupt[:-5]}: .*does not parse") as caught:
+        second = _bench(tmp_path, seeds=4)
+    # the leftover and the runs without a record are no warning
+    assert len([w for w in caught if issubclass(w.category, RecordWarning)]) == 1
     assert not second.interrupted
     assert len(second.sweep.skipped) == 1 and len(second.sweep.executed) == 3
     assert second.summary["runs"]["ok"] == 4

@@ -15,13 +15,23 @@ numbers it produces (all but wall times) do not depend on the backend.
   Progress comes back through a ``ray.util.queue.Queue``.
 
 A worker that dies (segfault, out of memory) is reported as a crashed run with the error
-the backend gave; the other runs go on.
+the backend gave; the other runs go on. A pool worker whose parent dies (killed with
+SIGKILL, say, so that nothing could stop its pool) ends itself at once
+(:func:`watch_parent`): on Linux the kernel sends it SIGKILL (``prctl(PR_SET_PDEATHSIG)``);
+everywhere a watcher thread waits on multiprocessing's parent sentinel and polls
+``os.getppid()``, and exits the process when the parent is gone.
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
+import multiprocessing.connection as mp_connection
+import os
 import queue as queue_mod
+import signal
+import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -58,13 +68,78 @@ def crash_record(spec: RunSpec, exc: BaseException, where: str) -> dict[str, Any
     }
 
 
+# --- parent death ---------------------------------------------------------------------------
+#: How often a pool worker's watcher checks that its parent is alive (s).
+PARENT_POLL_S = 0.5
+#: Exit status of a pool worker that ended because its parent died.
+ORPHAN_EXIT_CODE = 75
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def set_parent_death_signal(sig: int = signal.SIGKILL) -> bool:
+    """Ask the kernel to send ``sig`` to this process when its parent dies (Linux
+    ``prctl(PR_SET_PDEATHSIG)``, through ctypes). Returns False where that is not
+    available (other systems, no libc): :func:`watch_parent`'s thread then does the job.
+
+    The signal is tied to the parent *thread* that started this process: the pool is
+    started and shut down by the thread that calls :func:`run_local`.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _parent_gone(parent_pid: int, sentinel: Any, timeout: float) -> bool:
+    """Wait up to ``timeout`` s; True as soon as the parent has died."""
+    if sentinel is not None:
+        if mp_connection.wait([sentinel], timeout=timeout):
+            return True  # the parent's end of the sentinel closed: it exited
+    else:
+        time.sleep(timeout)
+    return os.getppid() != parent_pid
+
+
+def _watch(parent_pid: int, sentinel: Any, poll_s: float) -> None:
+    while not _parent_gone(parent_pid, sentinel, poll_s):
+        pass
+    os._exit(ORPHAN_EXIT_CODE)
+
+
+def watch_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> threading.Thread | None:
+    """End this process as soon as its parent, ``parent_pid``, dies.
+
+    Arms :func:`set_parent_death_signal` (SIGKILL) where it exists, and starts a daemon
+    thread that waits on :func:`multiprocessing.parent_process`'s sentinel (if this process
+    was started by multiprocessing) and checks ``os.getppid()`` every ``poll_s`` s; when
+    the parent is gone it calls ``os._exit(ORPHAN_EXIT_CODE)``. If the parent is already
+    gone the process exits here. Returns the thread.
+    """
+    set_parent_death_signal(signal.SIGKILL)
+    if os.getppid() != parent_pid:  # died before the signal was armed
+        os._exit(ORPHAN_EXIT_CODE)
+    parent = mp.parent_process()
+    sentinel = parent.sentinel if parent is not None else None
+    thread = threading.Thread(
+        target=_watch, args=(parent_pid, sentinel, poll_s), name="parent-watch", daemon=True
+    )
+    thread.start()
+    return thread
+
+
 # --- local --------------------------------------------------------------------------------
 _worker_queue: Any = None
 
 
-def _init_worker(progress_queue: Any) -> None:
+def _init_worker(progress_queue: Any, parent_pid: int | None = None) -> None:
+    """Pool worker start-up: keep the progress queue, and end with the parent."""
     global _worker_queue
     _worker_queue = progress_queue
+    if parent_pid is not None:
+        watch_parent(parent_pid)
 
 
 def _worker_progress(n: int) -> None:
@@ -104,7 +179,7 @@ def run_local(
         max_workers=min(workers, len(specs)),
         mp_context=ctx,
         initializer=_init_worker,
-        initargs=(progress_queue,),
+        initargs=(progress_queue, os.getpid()),
     )
     futures: dict[Future, RunSpec] = {}
     try:

@@ -77,7 +77,9 @@ def run_benchmark(
 
     On KeyboardInterrupt the outputs are written for the runs finished so far and the
     outcome has ``interrupted=True``; the interrupted runs have no record and are executed
-    by the next call with the same arguments.
+    by the next call with the same arguments. A stored record that is not reused (see
+    :mod:`facl_nav.bench.records`) is run again with a warning; the summary's
+    ``rejected_records`` maps its run id to the reason.
     """
     seeds = list(seeds)
     specs = plan_runs(
@@ -112,6 +114,7 @@ def run_benchmark(
         "interrupted": interrupted,
         "skipped_runs": len(result.skipped),
         "executed_runs": len(result.executed),
+        "rejected_records": dict(result.rejected),
     }
     summary = write_outputs(Path(out), specs, result.records, extra=extra, reps=bootstrap_reps)
     return BenchmarkOutcome(specs, result, summary, interrupted)

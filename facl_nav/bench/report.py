@@ -14,6 +14,11 @@ For each env and agent, across seeds (each seed one run):
 
 Metrics undefined for a run (time to goal when nothing reached the goal, SPL on the
 avoidance task) are left out of its statistic; ``n`` says how many runs were used.
+
+Only records that may stand for their run are used
+(:func:`facl_nav.bench.records.record_problem`: its run id and spec, status ``"ok"``, the
+fields read here well formed); any other record is listed among the failed runs, an error
+record with its error and another with ``error_type`` ``"InvalidRecord"`` and the reason.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import numpy as np
 
 from facl_nav.bench import stats
 from facl_nav.bench.metrics import METRICS
+from facl_nav.bench.records import record_problem
 from facl_nav.bench.runner import RunSpec, hardware_info
 
 #: Metrics of the final table: the evaluation metrics plus cost.
@@ -59,17 +65,26 @@ def _final_value(record: dict[str, Any], metric: str) -> float:
 
 
 def _group(
-    specs: Sequence[RunSpec], records: dict[str, dict[str, Any]]
+    specs: Sequence[RunSpec], usable: dict[str, dict[str, Any]]
 ) -> dict[str, dict[str, list[dict[str, Any]]]]:
-    """env -> agent -> the ok records, in seed order."""
+    """env -> agent -> the usable records, in seed order."""
     out: dict[str, dict[str, list[dict[str, Any]]]] = {}
     for spec in sorted(specs, key=lambda s: s.seed):
         env_map = out.setdefault(spec.env_id, {})
         lst = env_map.setdefault(spec.agent, [])
-        rec = records.get(spec.run_id)
-        if rec is not None and rec.get("status") == "ok":
-            lst.append(rec)
+        if spec.run_id in usable:
+            lst.append(usable[spec.run_id])
     return out
+
+
+def _failure(spec: RunSpec, record: Any, problem: str) -> dict[str, Any]:
+    """The ``runs.failed`` entry of a run whose record is an error or cannot be used."""
+    entry = {"run_id": spec.run_id, "env_id": spec.env_id, "agent": spec.agent, "seed": spec.seed}
+    own = isinstance(record, dict) and record.get("run_id") == spec.run_id
+    if own and record.get("status") == "error":
+        err = record.get("error") if isinstance(record.get("error"), dict) else {}
+        return {**entry, "error_type": err.get("type"), "error": err.get("message")}
+    return {**entry, "error_type": "InvalidRecord", "error": f"record not used: {problem}"}
 
 
 def _curves(recs: list[dict[str, Any]], reps: int, seed: int) -> dict[str, Any]:
@@ -107,25 +122,20 @@ def summarize(
     agents = list(dict.fromkeys(s.agent for s in specs))
     if reference is None:
         reference = "facl" if "facl" in agents else (agents[0] if agents else None)
-    grouped = _group(specs, records)
+    usable: dict[str, dict[str, Any]] = {}
     failed = []
     missing = []
     for spec in specs:
         rec = records.get(spec.run_id)
         if rec is None:
             missing.append(spec.run_id)
-        elif rec.get("status") != "ok":
-            err = rec.get("error") or {}
-            failed.append(
-                {
-                    "run_id": spec.run_id,
-                    "env_id": spec.env_id,
-                    "agent": spec.agent,
-                    "seed": spec.seed,
-                    "error_type": err.get("type"),
-                    "error": err.get("message"),
-                }
-            )
+            continue
+        problem = record_problem(rec, spec, check_identity=False)
+        if problem is None:
+            usable[spec.run_id] = rec
+        else:
+            failed.append(_failure(spec, rec, problem))
+    grouped = _group(specs, usable)
 
     final: dict[str, Any] = {}
     curves: dict[str, Any] = {}
@@ -187,7 +197,7 @@ def summarize(
                     ).to_dict(),
                 }
 
-    ok = [r for r in records.values() if r.get("status") == "ok"]
+    ok = list(usable.values())
     hardware = ok[0].get("hardware") if ok else hardware_info()
     torch_threads = sorted(
         {r["agent_info"]["torch_threads"] for r in ok if "torch_threads" in r.get("agent_info", {})}
@@ -309,6 +319,17 @@ def render_markdown(
             for base, d in by_base.items():
                 cells = [_fmt(d["per_env"][e], "p") for e in envs] + [_fmt(d["all"], "p")]
                 lines.append(f"| {LABELS[metric]} | {base} | " + " | ".join(cells) + " |")
+        lines.append("")
+    rejected = summary.get("rejected_records") or {}
+    if rejected:
+        lines += [
+            f"{h2} Stored records not reused",
+            "",
+            "These runs had a record in the output directory that could not stand for them; "
+            "they were executed again.",
+            "",
+        ]
+        lines += [f"- `{run_id}`: {why}" for run_id, why in rejected.items()]
         lines.append("")
     if runs["failed"]:
         lines += [f"{h2} Failed runs", ""]

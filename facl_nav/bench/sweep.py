@@ -7,10 +7,15 @@ Layout of an output directory ``DIR``::
     DIR/report.md            the tables, with the PNG plots embedded
     DIR/*.png                the plots
 
-Resuming: a run whose record exists with ``status == "ok"`` is skipped; a run with no
-record (never started, or interrupted) or an error record is executed again. The run id
-hashes the whole spec and the agent's hyperparameters, so changing the budget or the table
-makes new runs instead of reusing stale ones.
+Resuming: a run whose record file passes :func:`facl_nav.bench.records.record_problem`
+(it parses whole, its run id, spec and identity are this run's, its status is ``"ok"``,
+and it holds well formed everything the report reads) is skipped and its record reused. A
+run with no record (never started, or interrupted) is executed; a run whose record fails a
+check (an error record, a record copied from another run, a truncated or hand-edited file)
+is executed again with a :class:`~facl_nav.bench.records.RecordWarning` saying why, and
+:attr:`SweepResult.rejected` keeps the reason. The run id hashes the whole spec and the
+agent's hyperparameters, so changing the budget or the table makes new runs instead of
+reusing stale ones.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +33,13 @@ from tqdm.auto import tqdm
 
 from facl_nav.bench.agents import get_agent
 from facl_nav.bench.backends import BACKENDS, run_local, run_ray
+from facl_nav.bench.records import (
+    RecordFileError,
+    RecordWarning,
+    json_default,
+    read_record_file,
+    record_problem,
+)
 from facl_nav.bench.runner import RunSpec
 
 
@@ -84,7 +97,7 @@ def write_json_atomic(path: Path, data: Any) -> None:
     try:
         os.fchmod(fd, 0o644)  # mkstemp makes 0600; records are meant to be shared
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=1, allow_nan=False, default=_json_default)
+            json.dump(data, fh, indent=1, allow_nan=False, default=json_default)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -94,36 +107,45 @@ def write_json_atomic(path: Path, data: Any) -> None:
         raise
 
 
-def _json_default(value: Any) -> Any:
-    try:
-        import numpy as np
-
-        if isinstance(value, np.generic):
-            return value.item()
-        if isinstance(value, np.ndarray):
-            return value.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
-
-
 def load_record(path: Path) -> dict[str, Any] | None:
-    """A run record, or None if the file is missing or unreadable."""
+    """A record file's JSON object, or None if the file is missing, unreadable, does not
+    parse whole (:func:`~facl_nav.bench.records.read_record_file`) or is not an object.
+    Nothing is checked against a run: see :func:`stored_record`."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
-    except (OSError, ValueError):
+        record = read_record_file(path)
+    except (OSError, RecordFileError):
         return None
+    return record if isinstance(record, dict) else None
 
 
-def load_records(out: Path, specs: Sequence[RunSpec]) -> dict[str, dict[str, Any]]:
-    """The records present in ``out/runs`` for these specs, by run id."""
-    found = {}
+def stored_record(out: Path, spec: RunSpec) -> tuple[dict[str, Any] | None, str | None]:
+    """The finished record of ``spec`` in ``out/runs`` if it may be reused, and otherwise
+    why not: ``(record, None)``, ``(None, reason)``, or ``(None, None)`` with no file."""
+    path = runs_dir(out) / f"{spec.run_id}.json"
+    try:
+        record = read_record_file(path)
+    except FileNotFoundError:
+        return None, None
+    except (OSError, RecordFileError) as exc:
+        return None, str(exc)
+    problem = record_problem(record, spec)
+    return (record, None) if problem is None else (None, problem)
+
+
+def load_records(
+    out: Path, specs: Sequence[RunSpec]
+) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
+    """The reusable records in ``out/runs`` for these specs by run id, and the reason each
+    other record file present was refused, by run id."""
+    found: dict[str, dict[str, Any]] = {}
+    refused: dict[str, str] = {}
     for spec in specs:
-        rec = load_record(runs_dir(out) / f"{spec.run_id}.json")
-        if rec is not None:
-            found[spec.run_id] = rec
-    return found
+        record, problem = stored_record(out, spec)
+        if record is not None:
+            found[spec.run_id] = record
+        elif problem is not None:
+            refused[spec.run_id] = problem
+    return found, refused
 
 
 @dataclass
@@ -133,6 +155,8 @@ class SweepResult:
     records: dict[str, dict[str, Any]] = field(default_factory=dict)
     skipped: list[str] = field(default_factory=list)
     executed: list[str] = field(default_factory=list)
+    #: run id -> why its stored record was not reused (the run was executed again).
+    rejected: dict[str, str] = field(default_factory=dict)
 
     @property
     def failed(self) -> list[str]:
@@ -159,15 +183,24 @@ def run_sweep(
     out = Path(out)
     runs_dir(out).mkdir(parents=True, exist_ok=True)
     result = result if result is not None else SweepResult()
-    existing = load_records(out, specs)
+    existing, refused = load_records(out, specs)
     todo = []
     for spec in specs:
         rec = existing.get(spec.run_id)
-        if rec is not None and rec.get("status") == "ok":
+        if rec is not None:
             result.records[spec.run_id] = rec
             result.skipped.append(spec.run_id)
         else:
             todo.append(spec)
+            if spec.run_id in refused:
+                result.rejected[spec.run_id] = refused[spec.run_id]
+                warnings.warn(
+                    RecordWarning(
+                        f"run {spec.run_id}: its stored record is not reused, "
+                        f"{refused[spec.run_id]}; running it again"
+                    ),
+                    stacklevel=2,
+                )
 
     run_bar = tqdm(total=len(todo), desc="runs", unit="run", disable=not progress, position=0)
     step_bar = tqdm(
