@@ -279,6 +279,68 @@ def test_load_refuses_foreign_corrupt_and_mismatched_files(tmp_path) -> None:
         FACL.load(broken)
 
 
+def _rewrite(path, out, meta_change=None, **arrays):
+    """A copy of the model at ``path`` with header keys changed (None: removed) and arrays
+    replaced."""
+    with np.load(path, allow_pickle=False) as data:
+        content = {k: data[k] for k in data.files}
+    meta = json.loads(str(content["meta"]))
+    for key, value in (meta_change or {}).items():
+        if value is None:
+            meta.pop(key)
+        else:
+            meta[key] = value
+    content["meta"] = np.array(json.dumps(meta))
+    content.update(arrays)
+    np.savez(out, **content)
+    return out
+
+
+@pytest.mark.parametrize("key", ["task", "observation_names", "params", "task_config"])
+def test_load_names_a_missing_header_key(tmp_path, key) -> None:
+    path = FACL(gym.make(FUSED), seed=0).save(tmp_path / "m.npz")
+    damaged = _rewrite(path, tmp_path / "d.npz", {key: None})
+    with pytest.raises(FACLFileError, match=f"lacks \\['{key}'\\]"):
+        FACL.load(damaged)
+
+
+def test_load_refuses_wrong_header_types_and_missing_arrays(tmp_path) -> None:
+    path = FACL(gym.make(FUSED), seed=0).save(tmp_path / "m.npz")
+    with pytest.raises(FACLFileError, match="wrong type.*num_timesteps"):
+        FACL.load(_rewrite(path, tmp_path / "a.npz", {"num_timesteps": "many"}))
+    with np.load(path, allow_pickle=False) as data:
+        content = {k: data[k] for k in data.files if k != "ze"}
+    np.savez(tmp_path / "b.npz", **content)
+    with pytest.raises(FACLFileError, match="lacks the arrays \\['ze'\\]"):
+        FACL.load(tmp_path / "b.npz")
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_load_refuses_a_non_finite_model(tmp_path, value) -> None:
+    agent = FACL(gym.make(FUSED), seed=0)
+    path = agent.save(tmp_path / "m.npz")
+    q = np.full_like(agent.arrays.q, value)
+    with pytest.raises(FACLFileError, match="'q' has 1080 non-finite"):
+        FACL.load(_rewrite(path, tmp_path / "nan.npz", q=q))
+    v = agent.arrays.v.copy()
+    v[7] = value
+    with pytest.raises(FACLFileError, match="'v' has 1 non-finite"):
+        FACL.load(_rewrite(path, tmp_path / "v.npz", v=v))
+
+
+def test_load_of_random_bytes_says_what_a_model_is(tmp_path) -> None:
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(np.random.default_rng(0).bytes(5000))
+    with pytest.raises(FACLFileError, match="not a FACL model file") as info:
+        FACL.load(junk)
+    assert "pickle" not in str(info.value)
+    pickled = tmp_path / "objects.npy"
+    np.save(pickled, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with pytest.raises(FACLFileError) as info:
+        FACL.load(pickled)
+    assert "pickle" not in str(info.value)
+
+
 # --- presets, errors, predict ----------------------------------------------------------
 
 
@@ -317,9 +379,25 @@ def test_predict_single_batch_and_bad_shapes() -> None:
         agent.predict(obs[:3])
     with pytest.raises(ValueError, match="NaN"):
         agent.predict(np.full(6, np.nan))
-    q = agent.arrays.q.copy()
-    agent.predict(batch)  # predicting learns nothing
-    assert np.array_equal(agent.arrays.q, q)
+    before = {name: getattr(agent.arrays, name).copy() for name in _Arrays.SAVED}
+    rng_state = agent.rng.bit_generator.state
+    stochastic, _ = agent.predict(np.repeat(batch, 30, axis=0))  # predicting learns nothing
+    assert len(np.unique(stochastic)) > 1, "the stochastic election should explore"
+    for name, array in before.items():
+        assert np.array_equal(getattr(agent.arrays, name), array), name
+    assert agent.rng.bit_generator.state == rng_state
+
+
+def test_evaluating_during_training_does_not_change_what_is_learned() -> None:
+    plain = FACL(gym.make(FUSED), seed=3).learn(200).learn(200)
+    probed = FACL(gym.make(FUSED), seed=3).learn(200)
+    obs, _ = gym.make(FUSED).reset(seed=9)
+    probed.predict(np.stack([obs] * 50), deterministic=False)
+    probed.predict(obs, deterministic=True)
+    probed.learn(200)
+    assert probed.num_timesteps == plain.num_timesteps == 400
+    assert np.array_equal(probed.arrays.q, plain.arrays.q)
+    assert np.array_equal(probed.arrays.v, plain.arrays.v)
 
 
 def test_sb3_evaluate_policy_runs_on_facl() -> None:

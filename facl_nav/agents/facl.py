@@ -657,6 +657,9 @@ class FACL:
         self.seed = seed
         self.fast = bool(fast)
         self.rng = np.random.default_rng(seed)
+        #: The exploration draws of a stochastic :meth:`predict`: its own stream, so that
+        #: evaluating during training never changes what is learned afterwards.
+        self.predict_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
         self._psi = _PsiStream(self.rng, self.fis.n_slots, len(self.actions))
         self._P = self.params.kernel_vector()
         self._rho_tab = directed_table(self.params.theta, self.params.directed)
@@ -841,7 +844,8 @@ class FACL:
         """The action for one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``.
 
         ``deterministic=True`` elects the best-quality action of each rule; otherwise the
-        election adds the exploration terms (21)-(24) (counts are read, not changed). Returns
+        election adds the exploration terms (21)-(24) (counts are read, not changed), drawn
+        from :attr:`predict_rng`, not from the training stream. Returns
         ``(action, state)`` with action ``(act_dim,)`` or ``(n, act_dim)`` float32 and
         ``state`` passed through (FACL has no recurrent state). Nothing is learned.
         """
@@ -854,9 +858,10 @@ class FACL:
         actions = np.empty((len(batch), self.action_dim), dtype=np.float32)
         for k, row in enumerate(batch):
             x = row[self.obs_index]
-            psi = None if deterministic else self.rng.standard_exponential(size=self._psi.shape)
-            if psi is None:
+            if deterministic:
                 psi = np.ones(self._psi.shape)
+            else:
+                psi = self.predict_rng.standard_exponential(size=self._psi.shape)
             nb_act(
                 x, f.peaks_flat, f.offsets, f.strides, a.q, a.counts, rules, phi, elected,
                 out, psi, self.params.s_p, self._rho_tab, self.actions, bool(deterministic),
@@ -936,21 +941,7 @@ class FACL:
         path = Path(path)
         if not path.exists() and path.with_name(path.name + ".npz").exists():
             path = path.with_name(path.name + ".npz")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                content = {k: data[k] for k in data.files}
-            meta = json.loads(str(content.pop("meta")))
-        except FileNotFoundError:
-            raise FACLFileError(f"no FACL model at {path}") from None
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-            raise FACLFileError(f"{path} is not a readable FACL model: {exc}") from exc
-        if not isinstance(meta, dict) or meta.get("format") != "facl-nav FACL model":
-            raise FACLFileError(f"{path} is not a FACL model file")
-        if meta.get("format_version") not in READABLE_FORMATS:
-            raise FACLFileError(
-                f"{path} has model format {meta.get('format_version')};"
-                f" this version reads {READABLE_FORMATS}"
-            )
+        content, meta = _read_model_file(path)
         config = _saved_task_config(meta, path)
         if env is not None:
             _check_compatible(_env_spec(env), config, meta["observation_names"], str(path))
@@ -979,10 +970,17 @@ class FACL:
                         f"{path}: array {name!r} has shape {arr.shape} {arr.dtype},"
                         f" expected {ref.shape} {ref.dtype}"
                     )
+                if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+                    raise FACLFileError(
+                        f"{path}: array {name!r} has {int(np.sum(~np.isfinite(arr)))}"
+                        " non-finite values (NaN or infinity); a model must be finite"
+                    )
                 ref[...] = arr
             psi = content["psi_buffer"]
             if psi.ndim != 3 or psi.shape[1:] != agent._psi.shape:
                 raise FACLFileError(f"{path}: psi buffer has shape {psi.shape}")
+            if psi.dtype.kind != "f" or not np.all(np.isfinite(psi)):
+                raise FACLFileError(f"{path}: psi buffer is not finite floats")
             agent._psi.buffer = psi.astype(np.float64)
             agent._psi.index = int(meta["psi_index"])
             agent.rng.bit_generator.state = meta["rng_state"]
@@ -1060,6 +1058,77 @@ def _check_compatible(spec: dict[str, Any], config: Any, names: Any, what: str) 
             f" {env_config.label}: they differ in {', '.join(parts)}. Make the env with"
             " task_config=<the model's task_config>"
         )
+
+
+#: The header keys every model file has (format 2 adds ``task_config`` and ``env_id``), with
+#: the JSON types they must have.
+_HEADER_KEYS: dict[str, tuple[type, ...]] = {
+    "task": (str,),
+    "observation_names": (list,),
+    "rotations": (list,),
+    "translations": (list, type(None)),
+    "fis": (dict,),
+    "params": (dict,),
+    "seed": (int, type(None)),
+    "num_timesteps": (int,),
+    "rng_state": (dict,),
+    "psi_index": (int,),
+}
+_HEADER_KEYS_V2: dict[str, tuple[type, ...]] = {
+    "task_config": (dict,),
+    "env_id": (str, type(None)),
+}
+_ARRAY_KEYS = (*_Arrays.SAVED, "psi_buffer")
+#: The first bytes of a zip archive (an ``.npz`` file is one).
+_ZIP_MAGIC = b"PK\x03\x04"
+
+
+def _read_model_file(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The arrays and the JSON header of a model file, checked whole (keys, JSON types,
+    format); :class:`FACLFileError` says what is missing or wrong."""
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except FileNotFoundError:
+        raise FACLFileError(f"no FACL model at {path}") from None
+    except OSError as exc:
+        raise FACLFileError(f"cannot read {path}: {exc.strerror or exc}") from exc
+    if magic != _ZIP_MAGIC:
+        raise FACLFileError(
+            f"{path} is not a FACL model file (a FACL model is an .npz archive written by"
+            " FACL.save)"
+        )
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            content = {k: data[k] for k in data.files}
+        meta = json.loads(str(content.pop("meta")))
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
+        reason = "it has no header" if isinstance(exc, KeyError) else type(exc).__name__
+        raise FACLFileError(f"{path} is not a readable FACL model ({reason})") from exc
+    if not isinstance(meta, dict) or meta.get("format") != "facl-nav FACL model":
+        raise FACLFileError(f"{path} is not a FACL model file")
+    if meta.get("format_version") not in READABLE_FORMATS:
+        raise FACLFileError(
+            f"{path} has model format {meta.get('format_version')!r};"
+            f" this version reads {READABLE_FORMATS}"
+        )
+    wanted = {**_HEADER_KEYS, **(_HEADER_KEYS_V2 if meta["format_version"] >= 2 else {})}
+    missing = [k for k in wanted if k not in meta]
+    if missing:
+        raise FACLFileError(f"{path} is a damaged FACL model: its header lacks {missing}")
+    wrong = [
+        f"{k} ({type(meta[k]).__name__})"
+        for k, types in wanted.items()
+        if not isinstance(meta[k], types) or isinstance(meta[k], bool)
+    ]
+    if wrong:
+        raise FACLFileError(
+            f"{path} is a damaged FACL model: header fields of the wrong type: {wrong}"
+        )
+    absent = [k for k in _ARRAY_KEYS if k not in content]
+    if absent:
+        raise FACLFileError(f"{path} is a damaged FACL model: it lacks the arrays {absent}")
+    return content, meta
 
 
 def _saved_task_config(meta: dict[str, Any], path: Path) -> Any:
