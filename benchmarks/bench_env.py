@@ -2,6 +2,10 @@
 
 Run:  python benchmarks/bench_env.py [--steps 20000] [--repeats 3]
 
+It also times the validation of one obstacle polygon of 1,000 and 10,000 vertices (a circle
+and a jagged star) and prints the ratio of the two times: about 10 for a check whose work
+grows with the vertices, 100 for one that tests every pair of edges.
+
 Every env is made through ``gymnasium.make`` and driven with random actions drawn up front
 from its action space (so that the cost of ``Box.sample`` is not counted for anyone). The
 bare loop is the same scene (the ``cluttered`` scenario) and ray count (8 sonars x 5 rays)
@@ -96,6 +100,23 @@ def bare_pymunk_steps_per_second(steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def polygon(n: int, jagged: bool) -> list[list[float]]:
+    """An n-vertex obstacle in a 20 m map: a circle of radius 6 m, or (``jagged``) one whose
+    radius steps at random by up to 0.5 m at every vertex (a star of n tiny spikes)."""
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    r = 6.0 + (0.5 * np.random.default_rng(0).random(n) if jagged else 0.0)
+    return np.column_stack([10 + r * np.cos(t), 10 + r * np.sin(t)]).tolist()
+
+
+def polygon_validation_seconds(n: int, jagged: bool) -> float:
+    """Seconds to validate a scenario holding one :func:`polygon` (start and goal outside)."""
+    data = {"bounds": [0, 0, 20, 20], "obstacles": [polygon(n, jagged)]}
+    get_scenario({"bounds": [0, 0, 20, 20], "obstacles": [polygon(8, False)]})  # compiled
+    t0 = time.perf_counter()
+    get_scenario(data)
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000)
@@ -126,6 +147,18 @@ def main() -> None:
             lambda: resets_per_second(IDS[2], 300)
         ),
     }
+    validation = {
+        f"{'jagged' if jagged else 'circle'}, {n} vertices": median(
+            lambda n=n, jagged=jagged: polygon_validation_seconds(n, jagged)
+        )
+        for jagged in (False, True)
+        for n in (1000, 10000)
+    }
+    # 10x the vertices: about 10x the time if the check is linear, 100x if it tests every pair.
+    growth = {
+        kind: validation[f"{kind}, 10000 vertices"] / validation[f"{kind}, 1000 vertices"]
+        for kind in ("circle", "jagged")
+    }
     lunar, bare = results["LunarLander-v3"], results["bare pymunk loop"]
     report = {
         "command": f"python benchmarks/bench_env.py --steps {args.steps} --repeats {args.repeats}",
@@ -135,6 +168,8 @@ def main() -> None:
         "resets_per_second": resets,
         "fused_vs_lunarlander": results[IDS[2]] / lunar,
         "fused_vs_bare_pymunk": results[IDS[2]] / bare,
+        "polygon_validation_s": validation,
+        "polygon_validation_growth_1000_to_10000": growth,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
@@ -144,6 +179,11 @@ def main() -> None:
     print("\n| resets | per second |\n|---|---:|")
     for name, rps in resets.items():
         print(f"| {name} | {rps:,.0f} |")
+    print("\n| obstacle polygon validated | ms |\n|---|---:|")
+    for name, sec in validation.items():
+        print(f"| {name} | {1000 * sec:.1f} |")
+    print("\ntime ratio 10,000 / 1,000 vertices (10: linear, 100: every pair): " + ", ".join(
+        f"{kind} {ratio:.1f}" for kind, ratio in growth.items()))  # fmt: skip
 
 
 if __name__ == "__main__":

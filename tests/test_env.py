@@ -255,8 +255,12 @@ def test_reset_options_override_one_episode():
 
 def test_randomized_starts_and_goals_for_goal_seeking():
     env = gym.make("facl_nav/GoalSeeking-v0")
-    goals = {tuple(np.round(env.reset(seed=s)[1]["pose"], 3)) for s in range(5)}
-    assert len(goals) == 5
+    starts, goals = set(), set()
+    for seed in range(5):
+        starts.add(tuple(np.round(env.reset(seed=seed)[1]["pose"], 3)))
+        goals.add(tuple(np.round(env.unwrapped.goal, 3)))
+    assert len(starts) == 5 and len(goals) == 5
+    assert (8.0, 8.0) not in goals  # not open_field's own goal
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -274,8 +278,29 @@ def test_rgb_array_rendering(env_id):
 
 
 def test_human_rendering_headless():
-    pytest.importorskip("pygame")
-    env = gym.make("facl_nav/FusedNavigation-v0", render_mode="human", scenario="corridor")
-    env.reset(seed=0)
-    env.step(env.action_space.sample())
-    env.close()
+    """``human`` shows in its window (SDL's dummy driver here) the frame ``rgb_array``
+    returns for the same state, on reset and on every step, and close() shuts the display."""
+    pygame = pytest.importorskip("pygame")
+
+    def shown():
+        surface = pygame.display.get_surface()
+        assert surface is not None, "no window was opened"
+        return np.transpose(pygame.surfarray.array3d(surface), (1, 0, 2))
+
+    kwargs = {"scenario": "corridor", "action_type": "discrete"}
+    human = gym.make("facl_nav/FusedNavigation-v0", render_mode="human", **kwargs)
+    twin = gym.make("facl_nav/FusedNavigation-v0", render_mode="rgb_array", **kwargs)
+    human.reset(seed=0)
+    twin.reset(seed=0)
+    first = twin.render()
+    assert first.shape == (300, 600, 3)  # the 12 m x 6 m corridor at 50 px/m
+    assert np.array_equal(shown(), first)  # reset rendered it
+    for action in (4, 4, 2):
+        human.step(action)
+        twin.step(action)
+    frame = twin.render()
+    assert np.array_equal(shown(), frame) and not np.array_equal(frame, first)
+    assert human.render() is None  # human mode draws, it returns nothing
+    human.close()
+    assert not pygame.display.get_init() and human.unwrapped._renderer is None
+    twin.close()

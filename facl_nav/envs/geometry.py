@@ -221,16 +221,17 @@ BOX_SLACK = 1e-6
 def polygon_self_intersection(poly: np.ndarray) -> tuple[int, int, int]:
     """The first pair of non-adjacent edges of the closed polygon (N, 2) that cross or touch.
 
-    Edge k joins vertex k to vertex k + 1 (mod N). Returns ``(i, j, tested)`` with i < j
-    the two edges, or ``(-1, -1, tested)`` if no such pair exists; ``tested`` is the number
-    of edge pairs given to :func:`segments_intersect`.
+    Edge k joins vertex k to vertex k + 1 (mod N). Returns ``(i, j, examined)`` with i < j
+    the two edges, or ``(-1, -1, examined)`` if no such pair exists; ``examined`` is the
+    number of edge pairs the sweep looked at (the pairs whose boxes overlap in x), its work.
 
     A sort-and-sweep over x: the edges sorted by the left end of their bounding box; each
-    edge is compared only with the edges whose boxes start before its own box ends and whose
-    boxes overlap its own in y. The answer is that of testing every non-adjacent pair; the
-    cost is O(N log N) for the sort plus the pairs whose boxes overlap, O(N) for a polygon
-    whose edges are short next to its size (a 10,000-vertex circle tests about 2 N pairs)
-    and N^2 / 2 only when every edge's box overlaps every other's.
+    edge is compared only with the edges whose boxes start before its own box ends, and
+    given to :func:`segments_intersect` only if their boxes overlap in y too. The answer is
+    that of testing every non-adjacent pair; the work is O(N log N) for the sort plus the
+    pairs overlapping in x: about 2 N for a polygon whose edges are short next to its size
+    (a 10,000-vertex circle), and N^2 / 2 only when every edge's x range overlaps every
+    other's (a fan of long slivers: about 0.6 s at 10,000 vertices).
     """
     n = poly.shape[0]
     xlo = np.empty(n)
@@ -244,23 +245,23 @@ def polygon_self_intersection(poly: np.ndarray) -> tuple[int, int, int]:
         ylo[k] = min(poly[k, 1], poly[m, 1]) - BOX_SLACK
         yhi[k] = max(poly[k, 1], poly[m, 1]) + BOX_SLACK
     order = np.argsort(xlo, kind="mergesort")
-    tested = 0
+    examined = 0
     for a in range(n):
         i = order[a]
         for b in range(a + 1, n):
             j = order[b]
             if xlo[j] > xhi[i]:
                 break  # every later box starts farther right still
+            examined += 1
             if ylo[j] > yhi[i] or ylo[i] > yhi[j]:
                 continue
             gap = abs(i - j)
             if gap == 1 or gap == n - 1:
                 continue  # adjacent edges share a vertex
-            tested += 1
             p, q = i, j
             if segments_intersect(
                 poly[p, 0], poly[p, 1], poly[(p + 1) % n, 0], poly[(p + 1) % n, 1],
                 poly[q, 0], poly[q, 1], poly[(q + 1) % n, 0], poly[(q + 1) % n, 1],
             ):  # fmt: skip
-                return min(i, j), max(i, j), tested
-    return -1, -1, tested
+                return min(i, j), max(i, j), examined
+    return -1, -1, examined
