@@ -337,10 +337,11 @@ def _distance_pair(cfg: TaskConfig, key: str) -> None:
     if value is None:
         return
     allowed = "None or two finite distances > 0 (front m, side m)"
-    try:
-        pair = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise TaskConfigError(f"{key} must be {allowed}, got {value!r}") from None
+    if not isinstance(value, (tuple, list, np.ndarray)):
+        raise TaskConfigError(f"{key} must be {allowed}, got {value!r}")
+    if any(isinstance(v, bool) or not isinstance(v, numbers.Real) for v in value):
+        raise TaskConfigError(f"{key} must be {allowed}, got {value!r}")
+    pair = tuple(float(v) for v in value)
     if len(pair) != 2 or not all(math.isfinite(v) and v > 0 for v in pair):
         raise TaskConfigError(f"{key} must be {allowed}, got {value!r}")
     object.__setattr__(cfg, key, pair)

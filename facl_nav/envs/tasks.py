@@ -203,13 +203,27 @@ def avoidance_reward(
     return -1.0
 
 
-def reset_options(options: dict[str, Any] | None, allowed: tuple[str, ...]) -> dict[str, Any]:
-    """A copy of ``reset(options=...)``; a key outside ``allowed`` is a ValueError."""
-    options = dict(options or {})
-    unknown = set(options) - set(allowed)
+class ResetOptionsError(ValueError, TypeError):
+    """``reset(options=...)`` that is not a mapping or has a key the env does not take."""
+
+
+def reset_options(options: Mapping[str, Any] | None, allowed: tuple[str, ...]) -> dict[str, Any]:
+    """A copy of ``reset(options=...)``: None or a mapping whose keys are in ``allowed``.
+
+    Anything else is a :class:`ResetOptionsError` (a ValueError and a TypeError) naming
+    what was given and what is allowed.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ResetOptionsError(
+            f"reset options must be a dict (or None) with keys from {allowed}, got "
+            f"{type(options).__name__} {options!r}"
+        )
+    unknown = sorted(map(repr, set(options) - set(allowed)))
     if unknown:
-        raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: {allowed}")
-    return options
+        raise ResetOptionsError(f"unknown reset options [{', '.join(unknown)}]; allowed: {allowed}")
+    return dict(options)
 
 
 class Task:
@@ -330,20 +344,7 @@ class Task:
         [0, 350] mm/s. Raises ValueError for a wrong shape, a NaN or an index out of range.
         """
         if self.action_type == "discrete":
-            arr = np.asarray(action)
-            if arr.size != 1 or not np.issubdtype(arr.dtype, np.integer):
-                if not (arr.size == 1 and np.issubdtype(arr.dtype, np.floating)
-                        and float(arr) == int(float(arr))):  # fmt: skip
-                    raise ValueError(
-                        f"a discrete action must be one integer in [0, {self.n_discrete}),"
-                        f" got {action!r}"
-                    )
-            index = int(arr.reshape(()))
-            if not 0 <= index < self.n_discrete:
-                raise ValueError(
-                    f"action index {index} out of range: allowed 0..{self.n_discrete - 1}"
-                )
-            rot, trans = self.discrete_command(index)
+            rot, trans = self.discrete_command(self._discrete_index(action))
         else:
             arr = np.asarray(action)
             if arr.shape != (self._n_box,):
@@ -355,7 +356,7 @@ class Task:
                     )
             values = arr.tolist()
             for v in values:
-                if not isinstance(v, (float, int)) or not math.isfinite(v):
+                if isinstance(v, bool) or not isinstance(v, (float, int)) or not math.isfinite(v):
                     raise ValueError(f"the action must be finite numbers, got {values}")
             a0 = min(1.0, max(-1.0, values[0]))
             rot = a0 * self.rotations_deg_s[-1]
@@ -367,6 +368,28 @@ class Task:
         if trans is None:
             trans = frontal_speed(self._groups)
         return Command(float(rot), float(trans))
+
+    def _discrete_index(self, action: Any) -> int:
+        """The index of a discrete action: one finite integer (any integer dtype, or a float
+        with no fraction) in [0, n); anything else is a ValueError saying what is allowed."""
+        allowed = f"one integer in [0, {self.n_discrete})"
+        if isinstance(action, bool):
+            raise ValueError(f"a discrete action must be {allowed}, got {action!r}")
+        if isinstance(action, int):
+            value = action
+        else:
+            arr = np.asarray(action)  # a bool array is neither integer nor floating
+            if arr.size != 1 or not (
+                np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
+            ):
+                raise ValueError(f"a discrete action must be {allowed}, got {action!r}")
+            value = arr.reshape(()).item()
+        if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
+            raise ValueError(f"a discrete action must be {allowed}, got {value!r}")
+        index = int(value)
+        if not 0 <= index < self.n_discrete:
+            raise ValueError(f"action index {index} out of range: allowed 0..{self.n_discrete - 1}")
+        return index
 
     def command_to_action(self, rot_deg_s: float, trans_mm_s: float) -> np.ndarray:
         """The continuous action that decodes to this command (the inverse of decode)."""
