@@ -139,10 +139,13 @@ def test_facl_takes_the_preset_of_the_env_id(tmp_path):
     fused = FACL(gym.make("facl_nav/FusedNavigation-v1"), seed=0)
     peaks = {p.name: p.peaks for p in fused.fis.partitions}
     assert fused.fis.n_rules == 216 and peaks["min_d30_d10"] == (0.4, 0.8)
+    assert peaks["min_d90_d50"] == peaks["min_g90_g50"] == (0.3, 0.6, 1.2)
     assert peaks["theta_rb"] == pytest.approx((-math.radians(25), 0.0, math.radians(25)))
     assert (fused.params.theta, fused.params.s_p) == (20.0, 0.9)  # the paper's fusion values
     paper = FACL(gym.make("facl_nav/FusedNavigation-v0"), seed=0)
-    assert {p.name: p.peaks for p in paper.fis.partitions}["min_d30_d10"] == (0.5, 1.8)
+    paper_peaks = {p.name: p.peaks for p in paper.fis.partitions}
+    assert paper_peaks["min_d30_d10"] == (0.5, 1.8)
+    assert paper_peaks["min_d90_d50"] == (0.35, 0.8, 1.6)
     loaded = FACL.load(fused.save(tmp_path / "fused.npz"))
     assert {p.name: p.peaks for p in loaded.fis.partitions} == peaks
     assert loaded.task_config == fused.task_config and loaded.task_config.version == 1
