@@ -79,3 +79,32 @@ def test_segments_intersect():
     assert geometry.segments_intersect(0, 0, 2, 2, 0, 2, 2, 0)
     assert not geometry.segments_intersect(0, 0, 1, 0, 0, 1, 1, 1)
     assert geometry.segments_intersect(0, 0, 2, 0, 1, 0, 3, 0)  # collinear overlap
+
+
+@pytest.mark.parametrize(
+    "poly, pairs",
+    [
+        ([[0, 0], [2, 0], [2, 2], [0, 2]], set()),  # a square
+        ([[0, 0], [3, 0], [3, 3], [0, 3], [0, 2], [2, 2], [2, 1], [0, 1]], set()),  # a U
+        ([[0, 0], [2, 2], [2, 0], [0, 2]], {(0, 2)}),  # a bow tie: edges 0 and 2 cross
+        ([[0, 0], [4, 0], [4, 2], [2, 0], [0, 2]], {(0, 2), (0, 3)}),  # vertex 3 on edge 0
+        ([[0, 0], [2, 1], [4, 0], [4, 3], [2, 1], [0, 3]], {(0, 3), (0, 4), (1, 3), (1, 4)}),
+        ([[0, 0], [3, 0], [3, 1], [1, 1], [1, 0.5], [2, 0.5], [2, 2], [0, 2]], {(2, 5)}),
+        # vertices 4 and 7 repeat: the four edges that meet there touch
+        (
+            [[0, 0], [3, 0], [3, 3], [0, 3], [0, 1.5], [2, 2], [2, 1], [0, 1.5]],
+            {(3, 6), (3, 7), (4, 6), (4, 7)},
+        ),
+        # edge 4 runs back along edge 0: a collinear overlap
+        (
+            [[0, 0], [4, 0], [4, 2], [3, 2], [3, 0], [1, 0], [1, 2], [0, 2]],
+            {(0, 3), (0, 4), (0, 5)},
+        ),
+    ],
+)
+def test_polygon_self_intersection_finds_a_touching_or_crossing_pair(poly, pairs):
+    """One of the pairs of non-adjacent edges that meet (the first the sweep finds), or
+    none: touching at a vertex, a repeated vertex and collinear overlaps all count."""
+    i, j, examined = geometry.polygon_self_intersection(np.array(poly, dtype=np.float64))
+    assert ((i, j) in pairs) if pairs else (i, j) == (-1, -1)
+    assert examined <= len(poly) * (len(poly) - 1) // 2

@@ -219,10 +219,11 @@ BOX_SLACK = 1e-6
 
 @njit(cache=True)
 def polygon_self_intersection(poly: np.ndarray) -> tuple[int, int, int]:
-    """The first pair of non-adjacent edges of the closed polygon (N, 2) that cross or touch.
+    """A pair of non-adjacent edges of the closed polygon (N, 2) that cross or touch.
 
     Edge k joins vertex k to vertex k + 1 (mod N). Returns ``(i, j, examined)`` with i < j
-    the two edges, or ``(-1, -1, examined)`` if no such pair exists; ``examined`` is the
+    the two edges (the first pair the sweep meets, not always the lowest indices), or
+    ``(-1, -1, examined)`` if no such pair exists; ``examined`` is the
     number of edge pairs the sweep looked at (the pairs whose boxes overlap in x), its work.
 
     A sort-and-sweep over x: the edges sorted by the left end of their bounding box; each
@@ -231,7 +232,7 @@ def polygon_self_intersection(poly: np.ndarray) -> tuple[int, int, int]:
     that of testing every non-adjacent pair; the work is O(N log N) for the sort plus the
     pairs overlapping in x: about 2 N for a polygon whose edges are short next to its size
     (a 10,000-vertex circle), and N^2 / 2 only when every edge's x range overlaps every
-    other's (a fan of long slivers: about 0.6 s at 10,000 vertices).
+    other's (a fan of long slivers; measured here, about 0.6 s at 10,000 vertices).
     """
     n = poly.shape[0]
     xlo = np.empty(n)
