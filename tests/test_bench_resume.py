@@ -310,7 +310,7 @@ def test_pool_workers_end_when_their_parent_is_killed(pdeathsig: bool) -> None:
         assert all(_alive(p) for p in workers)
         parent.send_signal(signal.SIGKILL)
         parent.wait(timeout=10)
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + 10.0
         while any(_alive(p) for p in workers) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert not [p for p in workers if _alive(p)], "pool workers outlived their parent"

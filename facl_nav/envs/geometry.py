@@ -232,7 +232,7 @@ def polygon_self_intersection(poly: np.ndarray) -> tuple[int, int, int]:
     that of testing every non-adjacent pair; the work is O(N log N) for the sort plus the
     pairs overlapping in x: about 2 N for a polygon whose edges are short next to its size
     (a 10,000-vertex circle), and N^2 / 2 only when every edge's x range overlaps every
-    other's (a fan of long slivers; measured here, about 0.6 s at 10,000 vertices).
+    other's (a fan of 5,000 long slivers side by side: 0.6 to 0.9 s here at 10,000 vertices).
     """
     n = poly.shape[0]
     xlo = np.empty(n)
