@@ -12,6 +12,21 @@ pseudo-terminal (a device path, like a real serial port), from one background th
 The robot outlives its connections: a client that disconnects without CLOSE leaves it open,
 streaming SIPs, exactly the situation the link's handshake recovers from.
 
+One client at a time, as a robot has one serial port: over TCP, a connection made while a
+client is connected is closed at once, unanswered (:attr:`P2OSEmulator.refused` counts
+them; the connected client drives on undisturbed). A pseudo-terminal cannot tell its
+openers apart; :class:`~facl_nav.p2os.link.P2OSLink` locks a device it opens, so a second
+link on the same device is refused by the operating system instead.
+
+Every argument is checked when the model is made (:class:`EmulatorArgumentError` names the
+one that is wrong and says what is allowed): the start pose must be a free point of the
+map, the rates probabilities, the name one that fits the SYNC2 and CONFIG packets. An
+error while serving ends the serving thread with :attr:`P2OSEmulator.error` set and
+:attr:`P2OSEmulator.finished` signalled; ``facl-nav p2os-sim`` then exits with a message.
+
+Every byte received is logged (:attr:`P2OSEmulator.received`), for tests that check what
+a client sent.
+
 Faults (:class:`Faults`) can drop, corrupt or split packets, start the robot left open, or
 play old firmware that never answers CONFIG.
 """
@@ -22,6 +37,7 @@ import contextlib
 import errno
 import logging
 import math
+import numbers
 import os
 import select
 import socket
@@ -36,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from facl_nav.envs import pioneer
-from facl_nav.envs.scenarios import Scenario, get_scenario
+from facl_nav.envs.scenarios import START_CLEARANCE, Scenario, ScenarioError, get_scenario
 from facl_nav.envs.world import World
 from facl_nav.p2os.codec import CommandPacket, Decoder, ProtocolError, encode_packet, parse_command
 from facl_nav.p2os.params import DEFAULT_SUBCLASS, RobotParams, params_for
@@ -54,6 +70,28 @@ log = logging.getLogger(__name__)
 
 #: Battery voltage the emulated robot reports (V).
 BATTERY_V = 12.5
+#: Raw chunks of received bytes kept in :attr:`P2OSEmulator.received`.
+RECEIVED_LOG_CHUNKS = 200_000
+
+
+class EmulatorArgumentError(ValueError):
+    """An argument the emulator cannot serve; :attr:`parameter` names it.
+
+    Attributes:
+        parameter: the argument's name (``start``, ``drop_rate``, ``sonar_noise_std``...).
+    """
+
+    def __init__(self, parameter: str, message: str) -> None:
+        super().__init__(message)
+        self.parameter = parameter
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -79,8 +117,18 @@ class Faults:
     def __post_init__(self) -> None:
         for name in ("drop_rate", "corrupt_rate"):
             value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {value}")
+            if not (_is_real(value) and 0.0 <= value <= 1.0):
+                raise EmulatorArgumentError(
+                    name, f"{name} must be a probability in [0, 1], got {value!r}"
+                )
+        for name in ("split", "left_open", "no_config"):
+            value = getattr(self, name)
+            if not isinstance(value, bool):
+                raise EmulatorArgumentError(name, f"{name} must be True or False, got {value!r}")
+        if self.seed is not None and not (_is_int(self.seed) and self.seed >= 0):
+            raise EmulatorArgumentError(
+                "seed", f"seed must be an integer >= 0 or None, got {self.seed!r}"
+            )
 
 
 class RobotModel:
@@ -95,6 +143,11 @@ class RobotModel:
         sonar_noise_std: Gaussian range noise (m).
         faults: the faults to inject.
         rays_per_beam: rays per sonar beam in the world's sonar model.
+
+    Raises:
+        EmulatorArgumentError: for an argument it cannot serve (the message says which
+            and what is allowed).
+        ScenarioError: for a scenario that is not valid.
     """
 
     robot_class = "Pioneer"
@@ -111,20 +164,26 @@ class RobotModel:
         faults: Faults | None = None,
         rays_per_beam: int = pioneer.SONAR_RAYS_PER_BEAM,
     ) -> None:
-        if not 0 <= sonars_per_sip <= pioneer.NUM_SONARS:
-            raise ValueError(
-                f"sonars_per_sip must be in 0..{pioneer.NUM_SONARS}, got {sonars_per_sip}"
+        if not (_is_int(sonars_per_sip) and 0 <= sonars_per_sip <= pioneer.NUM_SONARS):
+            raise EmulatorArgumentError(
+                "sonars_per_sip",
+                f"sonars_per_sip must be an integer in 0..{pioneer.NUM_SONARS}, "
+                f"got {sonars_per_sip!r}",
+            )
+        if not (_is_real(sonar_noise_std) and 0.0 <= sonar_noise_std < math.inf):
+            raise EmulatorArgumentError(
+                "sonar_noise_std",
+                f"sonar_noise_std must be a finite number >= 0 (m), got {sonar_noise_std!r}",
             )
         self.scenario = get_scenario(scenario)
+        pose = _checked_start(self.scenario, start)
         self.world = World(
             self.scenario, rays_per_beam=rays_per_beam, sonar_noise_std=sonar_noise_std
         )
-        pose = start if start is not None else self.scenario.start
-        if pose is None:
-            raise ValueError("the scenario has no start pose: pass start=(x, y, theta)")
         self.world.set_pose(*pose)
         self.identity = RobotIdentity(name, self.robot_class, subclass)
         self.params: RobotParams = params_for(subclass)
+        self._check_name()
         self.sonars_per_sip = int(sonars_per_sip)
         self.faults = faults or Faults()
         self.rng = np.random.default_rng(self.faults.seed)
@@ -152,6 +211,29 @@ class RobotModel:
             self.sync_stage = 3
             self.is_open = True
             self.enabled = True
+
+    def _check_name(self) -> None:
+        """The name must fit the SYNC2 echo and the CONFIG packet, which carry it."""
+        name = self.identity.name
+        problem = None
+        if not isinstance(name, str):
+            problem = f"is a {type(name).__name__}"
+        elif "\x00" in name:
+            problem = "contains a NUL character"
+        else:
+            try:
+                encode_packet(encode_sync2(self.identity))
+                encode_packet(self._config_body())
+            except UnicodeEncodeError:
+                problem = "has a character outside latin-1"
+            except ProtocolError as exc:
+                problem = f"does not fit a packet ({exc})"
+        if problem is not None:
+            raise EmulatorArgumentError(
+                "name",
+                f"the robot name {name!r} {problem}; allowed: latin-1 text without NUL, "
+                "short enough for the SYNC2 and CONFIG packets (up to about 100 characters)",
+            )
 
     # ------------------------------------------------------------------ client -> robot
 
@@ -344,6 +426,33 @@ class RobotModel:
         return [(name, arg) for _, name, arg in self.log]
 
 
+def _checked_start(
+    scenario: Scenario, start: tuple[float, float, float] | None
+) -> tuple[float, float, float]:
+    """The start pose, checked like a scenario's start: a free point of the map.
+
+    Raises:
+        EmulatorArgumentError: naming what is wrong with it and what is allowed.
+    """
+    allowed = (
+        f"allowed: x, y inside the bounds {list(scenario.bounds)}, outside every obstacle "
+        f"and at least {START_CLEARANCE:.2f} m from walls and obstacles; a finite heading "
+        "theta (rad)"
+    )
+    if start is None:
+        if scenario.start is None:
+            raise EmulatorArgumentError(
+                "start", f"the scenario has no start pose: pass start=(x, y, theta); {allowed}"
+            )
+        return scenario.start
+    try:
+        checked = scenario.with_start_goal(start, None).start
+    except ScenarioError as exc:
+        raise EmulatorArgumentError("start", f"{exc}; {allowed}") from None
+    assert checked is not None
+    return checked
+
+
 def _approach(value: float, target: float, step: float) -> float:
     """Move ``value`` towards ``target`` by at most ``step``."""
     if abs(target - value) <= step + 1e-12:
@@ -356,6 +465,14 @@ class P2OSEmulator:
 
     Use :meth:`listen` or :meth:`open_pty`, then :meth:`start`; :attr:`url` is what a client
     passes to :class:`~facl_nav.p2os.link.P2OSLink`. A context manager stops the thread.
+
+    Attributes:
+        connections: TCP clients accepted so far.
+        refused: TCP connections closed at once because a client was connected.
+        received: every chunk of bytes received, as (monotonic time s, connection number,
+            bytes); the connection number is :attr:`connections` at the time (0 on a pty).
+        error: the exception that ended the serving thread, or None.
+        finished: set when the serving thread has ended (stopped, or failed).
     """
 
     def __init__(self, model: RobotModel | None = None, **model_kwargs: Any) -> None:
@@ -369,6 +486,19 @@ class P2OSEmulator:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self.connections = 0
+        self.refused = 0
+        self.received: deque[tuple[float, int, bytes]] = deque(maxlen=RECEIVED_LOG_CHUNKS)
+        self.error: BaseException | None = None
+        self.finished = threading.Event()
+
+    @property
+    def serving(self) -> bool:
+        """The serving thread runs (started, neither stopped nor failed)."""
+        return self._thread is not None and self._thread.is_alive() and self.error is None
+
+    def received_bytes(self, connection: int | None = None) -> bytes:
+        """Every byte received (on one connection number if given), in order."""
+        return b"".join(d for _, c, d in self.received if connection in (None, c))
 
     # ------------------------------------------------------------------ transports
 
@@ -441,49 +571,88 @@ class P2OSEmulator:
                 self._client = None
 
     def _run(self) -> None:
-        model = self.model
-        next_tick = time.monotonic() + SIP_CYCLE_S
         try:
-            while not self._stop.is_set():
-                timeout = max(0.0, next_tick - time.monotonic())
-                readers = [s for s in (self._listener, self._client) if s is not None]
-                if self._master is not None:
-                    readers.append(self._master)
-                try:
-                    ready, _, _ = select.select(readers, [], [], timeout)
-                except (OSError, ValueError):
-                    ready = []
-                    self.drop_client()
-                for r in ready:
-                    if r is self._listener:
-                        self._accept()
-                    else:
-                        data = self._read(r)
-                        if data:
-                            with self._lock:
-                                model.receive(data)
+            self._serve()
+        except Exception as exc:  # noqa: BLE001 - report, never die silently
+            self.error = exc
+            log.exception("emulator: serving failed")
+        finally:
+            self.finished.set()
+
+    def _serve(self) -> None:
+        """The loop: read what arrives, answer, and every 100 ms run one robot cycle."""
+        next_tick = time.monotonic() + SIP_CYCLE_S
+        while not self._stop.is_set():
+            self._poll(max(0.0, next_tick - time.monotonic()))
+            self._flush()
+            if time.monotonic() >= next_tick:
+                with self._lock:
+                    self.model.tick()
                 self._flush()
-                if time.monotonic() >= next_tick:
-                    with self._lock:
-                        model.tick()
-                    self._flush()
-                    next_tick += SIP_CYCLE_S
-                    if next_tick < time.monotonic():  # fell behind: do not burst
-                        next_tick = time.monotonic() + SIP_CYCLE_S
-        except Exception:  # noqa: BLE001 - report, never die silently
-            log.exception("emulator thread failed")
-            raise
+                next_tick += SIP_CYCLE_S
+                if next_tick < time.monotonic():  # fell behind: do not burst
+                    next_tick = time.monotonic() + SIP_CYCLE_S
+
+    def _poll(self, timeout: float) -> None:
+        """Wait up to ``timeout`` (s) for the client (read first), the listener, the pty."""
+        client = self._client
+        # The client first: a hang-up is seen before a new connection is judged.
+        readers: list[Any] = [s for s in (client, self._listener) if s is not None]
+        if self._master is not None:
+            readers.append(self._master)
+        try:
+            ready, _, _ = select.select(readers, [], [], timeout)
+        except (OSError, ValueError):
+            if client is None:
+                raise  # the listener or the pseudo-terminal itself failed
+            if self._client is client:
+                self.drop_client()
+            return
+        for r in ready:
+            if r is self._listener:
+                self._accept()
+                continue
+            data = self._read(r)
+            if data:
+                conn = 0 if isinstance(r, int) else self.connections
+                self.received.append((time.monotonic(), conn, data))
+                with self._lock:
+                    self.model.receive(data)
+
+    def _client_alive(self) -> bool:
+        """Is the TCP client still connected? (Drops it if it hung up.)"""
+        client = self._client
+        if client is None:
+            return False
+        try:
+            alive = client.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) != b""
+        except (BlockingIOError, InterruptedError):
+            alive = True  # connected, nothing to read
+        except OSError:
+            alive = False
+        if not alive:
+            self.drop_client()
+        return alive
 
     def _accept(self) -> None:
         assert self._listener is not None
         try:
-            conn, _ = self._listener.accept()
+            conn, peer = self._listener.accept()
         except BlockingIOError:
+            return
+        if self._client_alive():  # one serial port: refuse, the client drives on
+            self.refused += 1
+            log.warning(
+                "emulator: refused a connection from %s:%s: a client is connected "
+                "(a robot has one serial port)",
+                *peer[:2],
+            )
+            with contextlib.suppress(OSError):
+                conn.close()
             return
         conn.setblocking(True)
         conn.settimeout(1.0)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.drop_client()  # one cable: a new client replaces the old one
         with self._lock:
             self._client = conn
             self.model.decoder.reset()

@@ -2,19 +2,26 @@
 
 :class:`P2OSLink` opens any pyserial URL: a device path (``/dev/ttyUSB0``, a pseudo-terminal)
 reaches a real robot, ``socket://host:port`` a simulator (the emulator of this package,
-MobileSim). Opening runs the SYNC0/SYNC1/SYNC2 handshake (retried; a robot still open from
-an earlier client is closed and synced again), OPEN, a CONFIG request (optional: old
-firmware never answers), ENABLE 1 and SONAR 1. A reader thread then drains every SIP, and a
-keepalive thread sends PULSE so that the robot's 2 s watchdog never fires while the program
-runs; it also halts the robot when the program stops sending velocity commands for
-``setpoint_timeout`` seconds (a hung control loop).
+MobileSim). A device is opened with an exclusive lock (``flock``), so a second program that
+opens it the same way is refused, as a robot has one serial port. Opening runs the
+SYNC0/SYNC1/SYNC2 handshake (retried; a robot still open from an earlier client is closed
+and synced again), OPEN, a CONFIG request (optional: old firmware never answers), ENABLE 1
+and SONAR 1. A reader thread then drains every SIP, and a keepalive thread sends PULSE so
+that the robot's 2 s watchdog never fires while the program runs; it also halts the robot
+when the program stops sending velocity commands for ``setpoint_timeout`` seconds (a hung
+control loop).
 
-Safety: :meth:`P2OSLink.close` always sends STOP, VEL 0, RVEL 0, ENABLE 0 and CLOSE (each
-one on its own, so one failing write does not skip the others), then closes the port; it is
-idempotent. It runs on ``with`` exit (exception or not), at interpreter exit, and on
-SIGINT/SIGTERM (the previous handler is then called: KeyboardInterrupt for SIGINT,
-``SystemExit(143)`` for SIGTERM). If the cable itself is cut the robot's own watchdog stops
-it within 2 s.
+Safety: :meth:`P2OSLink.close` sends STOP, VEL 0, RVEL 0, ENABLE 0 and CLOSE (each one on
+its own, so one failing write does not skip the others), then closes the port; it runs
+once, however many times and from however many threads it is called, and no other packet
+(keepalive, halt, command) goes out once it has begun. Its outcome is
+:attr:`P2OSLink.stop_report`: whether the stop was delivered, or could not be (a broken
+connection: the error is logged, and nothing claims a stop that was not made). It runs on
+``with`` exit (exception or not), at interpreter exit, and on SIGINT, SIGTERM, SIGHUP and
+SIGQUIT, whose handler (:mod:`facl_nav.p2os.interrupts`) stops every open link at once and
+then raises ``KeyboardInterrupt`` (SIGINT) or ``SystemExit(128 + signum)``; further signals
+during a stop are only recorded, so nothing cuts a stop short. If the cable itself is cut
+the robot's own watchdog stops it within 2 s.
 """
 
 from __future__ import annotations
@@ -22,18 +29,18 @@ from __future__ import annotations
 import atexit
 import logging
 import math
-import signal
 import threading
 import time
 import weakref
 from collections import deque
 from dataclasses import dataclass
-from types import FrameType, TracebackType
+from types import TracebackType
 
 import numpy as np
 import serial
 
 from facl_nav.envs import pioneer
+from facl_nav.p2os import interrupts
 from facl_nav.p2os.codec import Argument, Decoder, ProtocolError, encode_command
 from facl_nav.p2os.params import ParamsOverride, RobotParams, params_for
 from facl_nav.p2os.protocol import (
@@ -42,6 +49,7 @@ from facl_nav.p2os.protocol import (
     MAX_KEEPALIVE_S,
     SIP_CYCLE_S,
     STANDARD_SIP_TYPES,
+    WATCHDOG_S,
     Command,
     command_name,
 )
@@ -97,64 +105,130 @@ class LinkState:
         return self.sip.bumped or self.sip.stalled
 
 
+# ----------------------------------------------------------------------------- stop report
+
+#: The stop sequence of :meth:`P2OSLink.close`, in order: (command, argument).
+STOP_SEQUENCE: tuple[tuple[Command, int | None], ...] = (
+    (Command.STOP, None),
+    (Command.VEL, 0),
+    (Command.RVEL, 0),
+    (Command.ENABLE, 0),
+    (Command.CLOSE, None),
+)
+#: A stop command the report names: ``"STOP"``, ``"VEL 0"``...
+STOP_NAMES: tuple[str, ...] = tuple(
+    command_name(c) if a is None else f"{command_name(c)} {a}" for c, a in STOP_SEQUENCE
+)
+
+
+@dataclass(frozen=True)
+class StopReport:
+    """What the stop sequence of :meth:`P2OSLink.close` achieved.
+
+    Attributes:
+        reason: why the link was closed (``"signal SIGTERM"``, ``"env close"``...).
+        due: the robot had been opened, so a stop was due (False: nothing was needed).
+        sent: the stop commands written, in order (``"STOP"``, ``"VEL 0"``...).
+        failed: ``(command, error)`` for every stop command whose write failed.
+        link_error: the connection's failure found before or during the stop, if any.
+        silent_s: time since the robot's last SIP when the stop began (s; ``inf``: none).
+        silence_limit_s: the silence after which the robot counts as not answering (s).
+    """
+
+    reason: str
+    due: bool
+    sent: tuple[str, ...] = ()
+    failed: tuple[tuple[str, str], ...] = ()
+    link_error: str | None = None
+    silent_s: float = 0.0
+    silence_limit_s: float = 1.0
+
+    @property
+    def status(self) -> str:
+        """``"not_due"`` (the robot was never opened), ``"delivered"``, ``"unconfirmed"``
+        (every write went out but the robot had stopped answering) or ``"failed"`` (a write
+        failed or the connection was broken: the robot may still be moving)."""
+        if not self.due:
+            return "not_due"
+        if self.failed or self.link_error is not None:
+            return "failed"
+        if self.silent_s > self.silence_limit_s:
+            return "unconfirmed"
+        return "delivered"
+
+    @property
+    def delivered(self) -> bool:
+        """The full stop sequence went out on a working connection."""
+        return self.status == "delivered"
+
+    def describe(self) -> str:
+        """One plain sentence on what happened to the robot."""
+        sequence = ", ".join(STOP_NAMES)
+        status = self.status
+        if status == "not_due":
+            return "the robot was never opened, so nothing needed stopping"
+        if status == "delivered":
+            return f"the robot was stopped ({sequence} sent)"
+        watchdog = f"its own watchdog halts it {WATCHDOG_S:.0f} s after the last packet it received"
+        if status == "unconfirmed":
+            return (
+                f"the stop sequence was sent ({sequence}) but the robot had not answered for "
+                f"{self.silent_s:.1f} s, so the stop is not confirmed; if it is still on, "
+                f"{watchdog}"
+            )
+        why = [f"{name} failed: {error}" for name, error in self.failed]
+        if self.link_error is not None:
+            why.insert(0, f"the connection was broken ({self.link_error})")
+        sent = ", ".join(self.sent) if self.sent else "nothing"
+        return (
+            "THE ROBOT MAY NOT HAVE STOPPED: the stop sequence could not be delivered ("
+            + "; ".join(why)
+            + f"; written: {sent}); {watchdog}: check it"
+        )
+
+
 # ----------------------------------------------------------------------------- safety registry
 
 _LIVE: weakref.WeakSet[P2OSLink] = weakref.WeakSet()
-_LIVE_LOCK = threading.Lock()
-_PREVIOUS_HANDLERS: dict[int, object] = {}
-_SAFETY_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Re-entrant: the signal handler may run on the main thread while it holds this lock.
+_LIVE_LOCK = threading.RLock()
+#: How long a close waits for a stop that another thread is sending (s).
+CLOSE_WAIT_S = 15.0
 
 
 def close_all_links(reason: str = "shutdown") -> None:
-    """Stop and close every open link (used at exit and on SIGINT/SIGTERM)."""
-    with _LIVE_LOCK:
-        links = list(_LIVE)
-    for link in links:
-        try:
-            link.close(reason=reason)
-        except Exception:  # noqa: BLE001 - keep stopping the others
-            log.exception("closing %s failed", link.port)
+    """Stop and close every open link (at exit, and from the signal handler).
+
+    Takes only re-entrant locks, so the signal handler may call it whatever the main thread
+    was doing; a link whose stop another thread is sending is waited for.
+    """
+    with interrupts.stop_section():
+        with _LIVE_LOCK:
+            links = list(_LIVE)
+        for link in links:
+            try:
+                link.close(reason=reason)
+            except Exception:  # noqa: BLE001 - keep stopping the others
+                log.exception("closing %s failed", link.port)
 
 
-def _on_signal(signum: int, frame: FrameType | None) -> None:
-    close_all_links(reason=f"signal {signal.Signals(signum).name}")
-    previous = _PREVIOUS_HANDLERS.get(signum, signal.SIG_DFL)
-    if callable(previous):
-        previous(signum, frame)
-    elif previous == signal.SIG_IGN:
-        return
-    elif signum == signal.SIGINT:
-        raise KeyboardInterrupt
-    else:
-        raise SystemExit(128 + signum)
+def _live() -> bool:
+    return len(_LIVE) > 0
+
+
+interrupts.configure(close_all_links, _live)
 
 
 def _register(link: P2OSLink) -> None:
     with _LIVE_LOCK:
         _LIVE.add(link)
-        if threading.current_thread() is not threading.main_thread():
-            return
-        for sig in _SAFETY_SIGNALS:
-            if sig in _PREVIOUS_HANDLERS:
-                continue
-            try:
-                _PREVIOUS_HANDLERS[sig] = signal.signal(sig, _on_signal)
-            except (ValueError, OSError):  # not the main interpreter, or unsupported
-                pass
+    interrupts.install()
 
 
 def _unregister(link: P2OSLink) -> None:
     with _LIVE_LOCK:
         _LIVE.discard(link)
-        if _LIVE or threading.current_thread() is not threading.main_thread():
-            return
-        for sig, previous in list(_PREVIOUS_HANDLERS.items()):
-            try:
-                if signal.getsignal(sig) is _on_signal:
-                    signal.signal(sig, previous)  # type: ignore[arg-type]
-            except (ValueError, OSError, TypeError):
-                pass
-            del _PREVIOUS_HANDLERS[sig]
+    interrupts.release()
 
 
 atexit.register(close_all_links, "interpreter exit")
@@ -241,18 +315,24 @@ class P2OSLink:
         self.recoveries = 0
         #: The last packets written, as (monotonic time, bytes); for diagnostics.
         self.sent: deque[tuple[float, bytes]] = deque(maxlen=256)
+        #: What the stop sequence of :meth:`close` achieved (None until it ran).
+        self.stop_report: StopReport | None = None
 
         self._ser: serial.SerialBase | None = None
         self._decoder = Decoder()
+        # Re-entrant locks only: the signal handler may run on a thread that holds one.
         self._write_lock = threading.RLock()
-        self._cond = threading.Condition()  # an RLock: safe to re-enter from a handler
-        self._close_lock = threading.Lock()
+        self._cond = threading.Condition()  # an RLock
+        # Claimed (never released) by the one close that sends the stop; a non-blocking
+        # acquire is atomic, so two closes, or a close and a signal, cannot both win.
+        self._close_claim = threading.Lock()
+        self._closer: int | None = None
+        self._close_done = threading.Event()
         self._stop_evt = threading.Event()
         self._reader: threading.Thread | None = None
         self._keeper: threading.Thread | None = None
         self._robot_open = False
         self._closed = False
-        self._closing = False
         self._failure: BaseException | None = None
         self._odometry = Odometry(self.params)
         self._sonar = SonarBank()
@@ -295,13 +375,17 @@ class P2OSLink:
             raise P2OSError("this link was closed; make a new P2OSLink")
         if self._ser is not None:
             raise P2OSError("link already open")
+        extra = {} if "://" in self.port else {"exclusive": True}  # one program per device
         try:
             self._ser = serial.serial_for_url(
-                self.port, baudrate=self.baud, timeout=0.05, write_timeout=2.0
+                self.port, baudrate=self.baud, timeout=0.05, write_timeout=2.0, **extra
             )
         except (serial.SerialException, OSError, ValueError) as exc:
             self._closed = True
-            raise P2OSConnectionError(f"cannot open robot port {self.port!r}: {exc}") from exc
+            hint = ""
+            if "exclusively lock" in str(exc):
+                hint = " (another program has it open: a robot has one serial port)"
+            raise P2OSConnectionError(f"cannot open robot port {self.port!r}: {exc}{hint}") from exc
         _register(self)
         try:
             self._ser.reset_input_buffer()
@@ -331,7 +415,11 @@ class P2OSLink:
             if isinstance(exc, P2OSError):
                 raise
             if isinstance(exc, serial.SerialException | OSError):
-                raise P2OSConnectionError(f"robot port {self.port!r} failed: {exc}") from exc
+                stage = "during the handshake" if self.identity is None else "while opening"
+                raise P2OSConnectionError(
+                    f"robot port {self.port!r} failed {stage}: {exc} (a simulator closes a "
+                    "second connection while a client is connected)"
+                ) from exc
             raise
         log.info(
             "connected to %s: %s (%s %s)",
@@ -413,8 +501,12 @@ class P2OSLink:
             try:
                 data = ser.read(max(1, ser.in_waiting))
             except Exception as exc:  # noqa: BLE001 - any failure ends the stream
-                if not self._stop_evt.is_set():
-                    self._fail(P2OSConnectionError(f"reading from {self.port!r} failed: {exc}"))
+                # Recorded during a close too: the port is still ours until the threads
+                # ended, so a failure here means the robot's end is gone (the stop report).
+                self._fail(
+                    P2OSConnectionError(f"reading from {self.port!r} failed: {exc}"),
+                    quiet=self._stop_evt.is_set(),
+                )
                 return
             if not data:
                 continue
@@ -469,23 +561,38 @@ class P2OSLink:
                     self._fail(P2OSConnectionError(f"writing to {self.port!r} failed: {exc}"))
                 return
 
-    def _fail(self, exc: BaseException) -> None:
-        log.error("%s", exc)
+    def _fail(self, exc: BaseException, quiet: bool = False) -> None:
+        if self._failure is None:  # first, before anything a signal could interrupt
+            self._failure = exc
         with self._cond:
-            if self._failure is None:
-                self._failure = exc
             self._cond.notify_all()
+        (log.debug if quiet else log.error)("%s", exc)
 
     # ------------------------------------------------------------------ sending
 
-    def _write(self, command: int, arg: Argument = None) -> None:
+    def _write(self, command: int, arg: Argument = None, *, stopping: bool = False) -> None:
+        """Write one packet; once a close has begun, only its stop sequence (``stopping``).
+
+        A writer other than the stop waits for the lock in short slices, giving up when a
+        close begins: the stop never queues behind it, and nothing follows CLOSE.
+        """
         packet = encode_command(command, arg)
-        with self._write_lock:
+        if not stopping:
+            while not self._write_lock.acquire(timeout=0.05):
+                if self._stop_evt.is_set():
+                    raise P2OSConnectionError(f"link to {self.port!r} is closing")
+        else:
+            self._write_lock.acquire()
+        try:
             if self._ser is None:
                 raise P2OSConnectionError("link is not open")
+            if self._stop_evt.is_set() and not stopping:
+                raise P2OSConnectionError(f"link to {self.port!r} is closing")
             self._ser.write(packet)  # one call per packet: never interleaved
             self._last_write = time.monotonic()
             self.sent.append((self._last_write, packet))
+        finally:
+            self._write_lock.release()
 
     def send(self, command: int, arg: Argument = None) -> None:
         """Send one command (see ``protocol.Command``) to the open robot.
@@ -586,36 +693,61 @@ class P2OSLink:
     def close(self, reason: str = "close") -> None:
         """Stop the robot (STOP, VEL 0, RVEL 0, ENABLE 0, CLOSE) and close the port.
 
-        Safe to call any number of times, from any thread or a signal handler.
+        The stop goes out once, whoever calls and however often: any thread, the signal
+        handler, ``atexit``. A second call returns at once on the thread sending the stop,
+        and waits for it (up to :data:`CLOSE_WAIT_S`) on another. A signal that arrives
+        meanwhile on the main thread acts only when the stop has completed (it may then
+        raise from here: see :mod:`facl_nav.p2os.interrupts`). The outcome is
+        :attr:`stop_report`; a stop that could not be delivered is logged as an error.
         """
-        with self._close_lock:
-            if self._closing:
+        with interrupts.stop_section():
+            if not self._close_claim.acquire(blocking=False):
+                owner = self._closer
+                if owner != threading.get_ident() and not self._close_done.wait(CLOSE_WAIT_S):
+                    log.error("the stop of %s did not finish in %.0f s", self.port, CLOSE_WAIT_S)
                 return
-            self._closing = True
-            self._closed = True
-        log.info("closing link to %s (%s)", self.port, reason)
-        self._stop_evt.set()
-        ser = self._ser
-        if ser is not None and self._robot_open:
-            for command, arg in (
-                (Command.STOP, None),
-                (Command.VEL, 0),
-                (Command.RVEL, 0),
-                (Command.ENABLE, 0),
-                (Command.CLOSE, None),
-            ):
-                try:
-                    self._write(command, arg)
-                except Exception as exc:  # noqa: BLE001 - try every stop command
-                    log.warning("could not send %s while closing: %s", command_name(command), exc)
+            self._closer = threading.get_ident()
             try:
-                ser.flush()
-            except Exception:  # noqa: BLE001
-                pass
+                self._close(reason)
+            finally:
+                self._close_done.set()
+
+    def _close(self, reason: str) -> None:
+        """The body of :meth:`close`, run by the one caller that claimed it."""
+        self._closed = True
+        log.info("closing link to %s (%s)", self.port, reason)
+        self._stop_evt.set()  # from here on only the stop sequence is written
+        ser = self._ser
+        due = ser is not None and self._robot_open
+        silent = math.inf if self._state is None else time.monotonic() - self._state.stamp
+        sent: list[str] = []
+        failed: list[tuple[str, str]] = []
+        if due:
+            for (command, arg), name in zip(STOP_SEQUENCE, STOP_NAMES):
+                try:
+                    self._write(command, arg, stopping=True)
+                    sent.append(name)
+                except Exception as exc:  # noqa: BLE001 - try every stop command
+                    failed.append((name, str(exc) or type(exc).__name__))
+            if not failed:
+                try:
+                    ser.flush()
+                except Exception as exc:  # noqa: BLE001
+                    failed.append(("flush", str(exc) or type(exc).__name__))
         current = threading.current_thread()
         for thread in (self._reader, self._keeper):
             if thread is not None and thread is not current and thread.is_alive():
                 thread.join(timeout=1.0)
+        failure = self._failure  # read before the port closes: our own close is no failure
+        self.stop_report = StopReport(
+            reason=reason,
+            due=due,
+            sent=tuple(sent),
+            failed=tuple(failed),
+            link_error=None if failure is None else str(failure),
+            silent_s=silent,
+            silence_limit_s=self.sip_timeout,
+        )
         with self._write_lock:
             self._ser = None
         if ser is not None:
@@ -626,4 +758,6 @@ class P2OSLink:
         self._robot_open = False
         with self._cond:
             self._cond.notify_all()
+        if self.stop_report.status in ("failed", "unconfirmed"):
+            log.error("closing %s: %s", self.port, self.stop_report.describe())
         _unregister(self)
