@@ -299,10 +299,10 @@ def _sim_model(args: argparse.Namespace) -> Any:
 def _cmd_p2os_sim(args: argparse.Namespace) -> int:
     from facl_nav.p2os.emulator import P2OSEmulator
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     model = _sim_model(args)
     if model is None:
         return 2
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     emu = P2OSEmulator(model)
     try:
         if args.pty:

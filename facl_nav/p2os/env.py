@@ -47,9 +47,11 @@ as sent), ``collision``, ``is_success``, ``distance_to_goal`` (m), ``reward_term
 ## Safety
 The robot is connected at the first reset. :meth:`close`, any exception in ``reset`` or
 ``step`` (an invalid action or reset option included: the env is then closed and a new
-one must be made), and SIGINT/SIGTERM stop it (STOP, VEL 0, RVEL 0), disable its motors
-(ENABLE 0) and close the connection (CLOSE); closing twice is harmless. See
-:mod:`facl_nav.p2os.link`.
+one must be made), and SIGINT, SIGTERM, SIGHUP or SIGQUIT stop it (STOP, VEL 0, RVEL 0),
+disable its motors (ENABLE 0) and close the connection (CLOSE), once: closing twice, or a
+second signal during the stop, is harmless. ``env.unwrapped.link.stop_report`` says
+whether that stop was delivered (see :class:`~facl_nav.p2os.link.StopReport`). See
+:mod:`facl_nav.p2os.link` and :mod:`facl_nav.p2os.interrupts`.
 """
 
 from __future__ import annotations
