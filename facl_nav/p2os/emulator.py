@@ -232,7 +232,7 @@ class RobotModel:
             raise EmulatorArgumentError(
                 "name",
                 f"the robot name {name!r} {problem}; allowed: latin-1 text without NUL, "
-                "short enough for the SYNC2 and CONFIG packets (up to about 100 characters)",
+                "short enough for the SYNC2 and CONFIG packets (198-byte bodies)",
             )
 
     # ------------------------------------------------------------------ client -> robot

@@ -36,8 +36,13 @@ from dataclasses import dataclass, field
 from types import FrameType
 from typing import Any
 
-#: The signals that stop the robot (a closed terminal or ssh session sends SIGHUP).
-SAFETY_SIGNALS: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
+#: The signals that stop the robot (a closed terminal or ssh session sends SIGHUP); those
+#: of the four that the platform has.
+SAFETY_SIGNALS: tuple[int, ...] = tuple(
+    getattr(signal, name)
+    for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+    if hasattr(signal, name)
+)
 
 
 def exit_code(signum: int) -> int:
