@@ -266,7 +266,11 @@ def test_stop_report_statuses_and_sentences() -> None:
         text = report.describe()
         assert text.startswith("THE ROBOT MAY NOT HAVE STOPPED") and "watchdog" in text
         assert "the robot was stopped" not in text
-    assert "STOP failed: Broken pipe" in dead.describe() and "written: nothing" in dead.describe()
+    assert "(STOP, VEL 0, RVEL 0, ENABLE 0, CLOSE failed: Broken pipe; written: nothing)" in (
+        dead.describe()
+    )
+    partly = StopReport("x", due=True, sent=("STOP",), failed=(("VEL 0", "EIO"), ("RVEL 0", "EIO")))
+    assert "(VEL 0, RVEL 0 failed: EIO; written: STOP)" in partly.describe()
     assert "the connection was broken (reading failed: EOF)" in broken.describe()
 
 

@@ -176,7 +176,10 @@ class StopReport:
                 f"{self.silent_s:.1f} s, so the stop is not confirmed; if it is still on, "
                 f"{watchdog}"
             )
-        why = [f"{name} failed: {error}" for name, error in self.failed]
+        why: list[str] = []
+        for error in dict.fromkeys(e for _, e in self.failed):  # one clause per error
+            names = ", ".join(n for n, e in self.failed if e == error)
+            why.append(f"{names} failed: {error}")
         if self.link_error is not None:
             why.insert(0, f"the connection was broken ({self.link_error})")
         sent = ", ".join(self.sent) if self.sent else "nothing"
