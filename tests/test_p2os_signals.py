@@ -435,23 +435,17 @@ def wait_for(predicate: Any, timeout: float) -> bool:
 
 
 def test_cold_facl_nav_run_with_sighup_ignored_then_sigquit(model_path: Path) -> None:
-    """The real command, started as ``nohup`` would (SIGHUP ignored): SIGHUP still stops the
+    """The real command, started under ``nohup`` (SIGHUP ignored): SIGHUP still stops the
     robot (a run is supervised: a closed terminal must stop it), SIGQUIT 200 us later is
     only recorded."""
     emu = P2OSEmulator(RobotModel("open_field", start=(2.0, 5.0, 0.0)))
     emu.listen("127.0.0.1", 0)
-
-    def nohup() -> None:
-        signal.signal(HUP, signal.SIG_IGN)
-        signal.signal(QUIT, signal.SIG_DFL)
-
     with emu:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "facl_nav.cli", *run_argv(model_path, emu.url)],
+            ["nohup", sys.executable, "-m", "facl_nav.cli", *run_argv(model_path, emu.url)],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
-            preexec_fn=nohup,
         )
         try:
             end = time.monotonic() + 20
@@ -477,7 +471,8 @@ def test_cold_facl_nav_run_with_sighup_ignored_then_sigquit(model_path: Path) ->
 
 LIBRARY_CHILD = textwrap.dedent(
     """
-    import sys, time
+    import signal, sys, time
+    signal.signal(int(sys.argv[2]), getattr(signal, sys.argv[3]))  # the program's choice
     from facl_nav.p2os.link import P2OSConnectionError, P2OSLink
     link = P2OSLink(sys.argv[1]).open()
     link.set_velocity(250, 0)
@@ -506,17 +501,12 @@ def test_a_plain_link_program_stops_on_sighup_and_sigquit(
     program goes on: its next command raises."""
     emu = P2OSEmulator(RobotModel("open_field", start=(2.0, 5.0, 0.0)))
     emu.listen("127.0.0.1", 0)
-
-    def dispositions() -> None:
-        signal.signal(sig, getattr(signal, disposition))
-
     with emu:
         proc = subprocess.Popen(
-            [sys.executable, "-c", LIBRARY_CHILD, emu.url],
+            [sys.executable, "-c", LIBRARY_CHILD, emu.url, str(int(sig)), disposition],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
-            preexec_fn=dispositions,
         )
         try:
             assert proc.stdout.readline().strip() == "ready"
