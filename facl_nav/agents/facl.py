@@ -50,9 +50,10 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 import zipfile
-from collections.abc import Callable
+from collections import deque
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -61,7 +62,9 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
+from facl_nav.agents.callbacks import as_callback, single_vec_env, step_locals
 from facl_nav.agents.fis import GridFIS, fire_kernel, make_fis
+from facl_nav.agents.logger import configure, default_logger, writes_anything
 
 #: Version of the saved-model format: 2 adds the task's settings (``task_config``) and the
 #: env id's version to the header; format 1 files are still read (see :meth:`FACL.load`).
@@ -143,31 +146,49 @@ class FACLParams:
             )
 
     def kernel_vector(self) -> np.ndarray:
-        """The parameters as the float64 vector the step functions read (see ``_P_*``)."""
-        return np.array(
-            [
-                self.gamma,
-                self.gamma * self.lam,
-                self.gamma * self.lam_actor,
-                self.gamma * self.rho if self.residual else 0.0,
-                self.s_p,
-                self.dbd_kappa,
-                1.0 - self.dbd_decrease,
-                self.dbd_average,
-                1.0 - self.dbd_average,
-                self.beta_min,
-                self.beta_max,
-                self.trace_floor,
-                self.actor_lr,
-                1.0 if self.delta_bar_delta else 0.0,
-            ],
-            dtype=np.float64,
-        )
+        """The parameters as the float64 vector ``P`` the step functions read, one slot per
+        ``_P_*`` constant (products such as ``gamma * lambda`` are computed once here)."""
+        P = np.empty(_P_SIZE, dtype=np.float64)
+        P[_P_GAMMA] = self.gamma
+        P[_P_GL] = self.gamma * self.lam
+        P[_P_GLA] = self.gamma * self.lam_actor
+        P[_P_GRHO] = self.gamma * self.rho if self.residual else 0.0
+        P[_P_SP] = self.s_p
+        P[_P_KAPPA] = self.dbd_kappa
+        P[_P_DEC] = 1.0 - self.dbd_decrease
+        P[_P_AVG] = self.dbd_average
+        P[_P_1MAVG] = 1.0 - self.dbd_average
+        P[_P_BMIN] = self.beta_min
+        P[_P_BMAX] = self.beta_max
+        P[_P_FLOOR] = self.trace_floor
+        P[_P_ALR] = self.actor_lr
+        P[_P_DBD] = 1.0 if self.delta_bar_delta else 0.0
+        return P
+
+    def to_dict(self) -> dict[str, Any]:
+        """The parameters as a JSON-friendly dict (field name -> value), as a model's
+        header saves them."""
+        return asdict(self)
 
 
-# Indices into FACLParams.kernel_vector().
-_P_GAMMA, _P_GL, _P_GLA, _P_GRHO, _P_SP, _P_KAPPA, _P_DEC, _P_AVG, _P_1MAVG = range(9)
-_P_BMIN, _P_BMAX, _P_FLOOR, _P_ALR, _P_DBD = range(9, 14)
+# The slots of FACLParams.kernel_vector(), the vector P that both step functions (reference
+# and numba) read; numba compiles these module constants in as constants.
+_P_GAMMA = 0  # gamma, the discount of (10) and (12)
+_P_GL = 1  # gamma * lambda, the decay of the critic trace (18)
+_P_GLA = 2  # gamma * lambda', the decay of the actor trace (19)
+_P_GRHO = 3  # gamma * rho, the weight of the residual correction (11); 0 without it
+_P_SP = 4  # s_p, the scale of the random exploration (21)
+_P_KAPPA = 5  # Delta-Bar-Delta's additive increase of a rate (13)
+_P_DEC = 6  # 1 - dbd_decrease, the factor of a decreased rate (13)
+_P_AVG = 7  # dbd_average, the weight of the past in deltabar (13)
+_P_1MAVG = 8  # 1 - dbd_average, the weight of the present in deltabar (13)
+_P_BMIN = 9  # beta_min, the lowest critic rate
+_P_BMAX = 10  # beta_max, the highest critic rate
+_P_FLOOR = 11  # trace_floor: traces under it are set to 0
+_P_ALR = 12  # actor_lr, the factor of the actor update (15)
+_P_DBD = 13  # 1.0: adapt the critic rates (13); 0.0: keep them at beta0
+#: Length of the parameter vector P.
+_P_SIZE = 14
 
 _PAPER_GOAL = {"theta": 50.0, "lam": 0.9, "lam_actor": 0.9, "rho": 0.5, "s_p": 0.1, "gamma": 0.9}
 _PAPER = {
@@ -455,7 +476,7 @@ def nb_begin(
     scal[0] = _nb_value(rules, phi, v)  # (1)
     zc[:] = 0.0
     ze[:, :] = 0.0
-    _nb_elect(rules, phi, elected, q, counts, psi, P[4], rho_tab)
+    _nb_elect(rules, phi, elected, q, counts, psi, P[_P_SP], rho_tab)
     _nb_finish(rules, phi, elected, zc, ze, actions, out)
 
 
@@ -480,22 +501,22 @@ def nb_step(
     for i in range(n_rules):
         zc_tmp[i] = zc[i]
     for s in range(n_slots):
-        zc_tmp[rules2[s]] -= P[3] * phi2[s]  # (11)
-    eps = reward + P[0] * v_next - scal[0]  # (2)/(12)
-    if P[13] > 0.0:  # (13)
+        zc_tmp[rules2[s]] -= P[_P_GRHO] * phi2[s]  # (11)
+    eps = reward + P[_P_GAMMA] * v_next - scal[0]  # (2)/(12)
+    if P[_P_DBD] > 0.0:  # (13)
         for i in range(n_rules):
             delta = eps * zc_tmp[i]
             sign = dbar[i] * delta
             b = beta[i]
             if sign > 0.0:
-                b = beta[i] + P[5]
+                b = beta[i] + P[_P_KAPPA]
             if sign < 0.0:
-                b = beta[i] * P[6]
-            beta[i] = min(max(b, P[9]), P[10])
-            dbar[i] = P[8] * delta + P[7] * dbar[i]
+                b = beta[i] * P[_P_DEC]
+            beta[i] = min(max(b, P[_P_BMIN]), P[_P_BMAX])
+            dbar[i] = P[_P_1MAVG] * delta + P[_P_AVG] * dbar[i]
     for i in range(n_rules):
         v[i] += eps * beta[i] * zc_tmp[i]  # (14)
-    ae = P[12] * eps
+    ae = P[_P_ALR] * eps
     for i in range(n_rules):
         for u in range(n_act):
             if ze[i, u] != 0.0:
@@ -507,14 +528,14 @@ def nb_step(
         rules[s] = rules2[s]
         phi[s] = phi2[s]
     scal[0] = _nb_value(rules, phi, v)  # (16)
-    floor = P[11]
+    floor = P[_P_FLOOR]
     for i in range(n_rules):
-        z = zc[i] * P[1]  # (18), decay
+        z = zc[i] * P[_P_GL]  # (18), decay
         zc[i] = z if abs(z) >= floor else 0.0
         for u in range(n_act):
-            z = ze[i, u] * P[2]  # (19), decay
+            z = ze[i, u] * P[_P_GLA]  # (19), decay
             ze[i, u] = z if abs(z) >= floor else 0.0
-    _nb_elect(rules, phi, elected, q, counts, psi, P[4], rho_tab)  # (17)
+    _nb_elect(rules, phi, elected, q, counts, psi, P[_P_SP], rho_tab)  # (17)
     _nb_finish(rules, phi, elected, zc, ze, actions, out)  # (18), (19), (4)
 
 
@@ -574,11 +595,12 @@ def observation_batch(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
     return batch, single
 
 
+#: The keywords :meth:`FACL.load` accepts.
+_LOAD_KEYWORDS = ("fast", "verbose", "tensorboard_log")
+
+
 class FACLFileError(ValueError):
     """A file that is not a FACL model, is corrupt, or was made for another env."""
-
-
-Callback = Callable[[dict[str, Any], dict[str, Any]], Any]
 
 
 class FACL:
@@ -592,15 +614,26 @@ class FACL:
         fis: a :class:`~facl_nav.agents.fis.GridFIS` to use instead of the behaviour's, or a
             dict of peak overrides for :func:`~facl_nav.agents.fis.make_fis`.
         fast: use the numba kernel (True) or the plain-numpy reference (False).
+        verbose: 0 logs nothing by default; 1 prints the training log
+            (:mod:`facl_nav.agents.logger`) at episode ends, as SB3's ``verbose=1``.
+        tensorboard_log: a folder for TensorBoard logs (SB3's argument; needs the
+            ``baselines`` extra and tensorboard): each ``learn`` writes to
+            ``<tensorboard_log>/<tb_log_name>_<run>``.
+        stats_window_size: episodes over which the ``rollout/*`` means are taken (SB3's).
         **params: any :class:`FACLParams` field, overriding the preset (unknown: TypeError).
 
     Attributes:
         task_config: the :class:`~facl_nav.envs.task_config.TaskConfig` of the env's task,
             saved with the model; :meth:`load` and :meth:`set_env` accept only an env of
             the same task config.
-        num_timesteps: environment steps learned from so far.
+        env: the Gymnasium env the agent learns on (:meth:`get_env` gives SB3's view).
+        num_timesteps: environment steps learned from so far (kept across ``learn`` calls
+            unless ``reset_num_timesteps=True``).
         episodes: one dict per finished training episode: ``r`` return, ``l`` length,
             ``t`` num_timesteps at its end, ``is_success``, ``collision``.
+        ep_info_buffer, ep_success_buffer: SB3's windows of the last
+            ``stats_window_size`` episodes (the ``episodes`` dicts; their ``is_success``).
+        verbose, tensorboard_log: as given.
     """
 
     def __init__(
@@ -609,10 +642,15 @@ class FACL:
         seed: int | None = None,
         fis: GridFIS | dict[str, Any] | None = None,
         fast: bool = True,
+        *,
+        verbose: int = 0,
+        tensorboard_log: str | Path | None = None,
+        stats_window_size: int = 100,
         **params: Any,
     ) -> None:
         spec = _env_spec(env)
         self._setup(spec, seed, fis, fast, params)
+        self._setup_logging(verbose, tensorboard_log, stats_window_size)
         self.env = env
 
     # --- construction --------------------------------------------------------------------
@@ -671,6 +709,24 @@ class FACL:
         self._env_seeded = False
         self._in_episode = False
 
+    def _setup_logging(
+        self, verbose: int, tensorboard_log: str | Path | None, stats_window_size: int
+    ) -> None:
+        if int(stats_window_size) < 1:
+            raise ValueError(f"stats_window_size must be >= 1, got {stats_window_size}")
+        self.verbose = int(verbose)
+        self.tensorboard_log = None if tensorboard_log is None else str(tensorboard_log)
+        self.ep_info_buffer: deque[dict[str, Any]] = deque(maxlen=int(stats_window_size))
+        self.ep_success_buffer: deque[bool] = deque(maxlen=int(stats_window_size))
+        self._logger: Any = configure(None, [])
+        self._custom_logger = False
+        self._episode_num = 0
+        self._start_time = time.time_ns()
+        self._num_timesteps_at_start = self.num_timesteps
+        self._td_abs_sum = 0.0
+        self._td_count = 0
+        self._vec_env: Any = None
+
     @property
     def n_rules(self) -> int:
         """Number of rules N."""
@@ -681,9 +737,26 @@ class FACL:
         """Number of discrete actions J per rule."""
         return len(self.actions)
 
-    def get_env(self) -> gym.Env | None:
-        """The env the agent learns on."""
-        return self.env
+    @property
+    def n_envs(self) -> int:
+        """Number of env copies learned on at once (SB3's attribute): always 1."""
+        return 1
+
+    def get_env(self) -> Any:
+        """The training env as SB3 gives it, for SB3's callbacks (``training_env``): a
+        one-env ``DummyVecEnv`` over :attr:`env` itself (stepping it steps :attr:`env`);
+        :attr:`env` itself when SB3 is not installed; None without an env."""
+        if self.env is None:
+            return None
+        if self._vec_env is None or self._vec_env.envs[0] is not self.env:
+            self._vec_env = single_vec_env(self.env)
+            if self._vec_env is None:
+                return self.env
+        return self._vec_env
+
+    def get_vec_normalize_env(self) -> None:
+        """SB3's ``VecNormalize`` wrapper of the training env: FACL has none (None)."""
+        return None
 
     def set_env(self, env: gym.Env) -> None:
         """Use another env (either body) of the same task: its ``task_config`` must equal
@@ -692,8 +765,50 @@ class FACL:
         spec = _env_spec(env)
         _check_compatible(spec, self.task_config, self.observation_names, "this agent")
         self.env = env
+        self._vec_env = None
         self._env_seeded = False
         self._in_episode = False
+
+    # --- logging ----------------------------------------------------------------------------
+    @property
+    def logger(self) -> Any:
+        """The logger :meth:`learn` records to (:mod:`facl_nav.agents.logger`): the one
+        given to :meth:`set_logger`, else the one the last ``learn`` made (before any: one
+        without outputs)."""
+        return self._logger
+
+    def set_logger(self, logger: Any) -> None:
+        """Record to ``logger`` in every later :meth:`learn` (SB3's ``set_logger``): an SB3
+        ``Logger`` (``stable_baselines3.common.logger.configure(folder, ["stdout", "csv",
+        "tensorboard"])``) or the built-in one, which needs no SB3
+        (``facl_nav.agents.logger.configure(folder, ["stdout", "csv"])``); any object with
+        ``record(key, value, exclude=None)`` and ``dump(step)`` will do."""
+        self._logger = logger
+        self._custom_logger = True
+
+    def dump_logs(self) -> None:
+        """Record the training log's keys (:data:`facl_nav.agents.logger.KEYS`: SB3's
+        ``rollout/*`` and ``time/*``, FACL's ``train/*``) and dump them at step
+        :attr:`num_timesteps`. ``learn`` calls it every ``log_interval`` episodes."""
+        elapsed = max((time.time_ns() - self._start_time) / 1e9, sys.float_info.epsilon)
+        log = self._logger
+        log.record("time/episodes", self._episode_num, exclude="tensorboard")
+        if self.ep_info_buffer:
+            window = self.ep_info_buffer
+            log.record("rollout/ep_rew_mean", float(np.mean([e["r"] for e in window])))
+            log.record("rollout/ep_len_mean", float(np.mean([e["l"] for e in window])))
+            log.record("rollout/collision_rate", float(np.mean([e["collision"] for e in window])))
+        if self.ep_success_buffer:
+            log.record("rollout/success_rate", float(np.mean(self.ep_success_buffer)))
+        log.record("time/fps", int((self.num_timesteps - self._num_timesteps_at_start) / elapsed))
+        log.record("time/time_elapsed", int(elapsed), exclude="tensorboard")
+        log.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        if self._td_count:
+            log.record("train/td_error", self._td_abs_sum / self._td_count)
+        log.record("train/critic_rate", float(np.mean(self.arrays.beta)))
+        log.record("train/rules_visited", float(np.mean(self.arrays.counts.sum(axis=1) > 0)))
+        self._td_abs_sum, self._td_count = 0.0, 0
+        log.dump(step=self.num_timesteps)
 
     # --- one step, the building blocks of learn() ------------------------------------------
     def _inputs(self, obs: Any) -> np.ndarray:
@@ -774,21 +889,54 @@ class FACL:
     def learn(
         self,
         total_timesteps: int,
-        callback: Callback | None = None,
+        callback: Any = None,
+        log_interval: int | None = 4,
+        tb_log_name: str = "FACL",
+        reset_num_timesteps: bool = False,
         progress_bar: bool = False,
     ) -> FACL:
         """Learn for ``total_timesteps`` env steps on :attr:`env`; returns self.
 
-        ``callback(locals_, globals_)`` is called after every step (SB3's callable form);
-        returning False stops training. ``locals_`` holds ``self``, ``obs``, ``reward``,
-        ``terminated``, ``truncated``, ``info`` and ``action``. Each call starts a new
-        episode; the first reset of the env uses the agent's seed.
+        Args:
+            total_timesteps: env steps to take in this call.
+            callback: SB3's: a ``BaseCallback``, a list of them, a ``CallbackList``, or a
+                function ``callback(locals_, globals_)`` that stops training by returning
+                False; called as SB3's off-policy algorithms call them (the calls and the
+                keys of ``locals_``: :mod:`facl_nav.agents.callbacks`).
+            log_interval: record and dump the training log (:meth:`dump_logs`) at the end
+                of every ``log_interval``-th episode (SB3's off-policy default, 4); None:
+                never.
+            tb_log_name: the TensorBoard run's name (with ``tensorboard_log``).
+            reset_num_timesteps: set :attr:`num_timesteps`, the episode count and the
+                ``rollout/*`` windows back to 0 first. False by default, unlike SB3: FACL's
+                tables always carry on, and so does its step count.
+            progress_bar: show a tqdm bar.
+
+        Each call starts a new episode; the first reset of the env uses the agent's seed.
+        Neither callbacks nor logging change what is learned (evaluations draw from
+        :attr:`predict_rng`).
         """
         if self.env is None:
             raise RuntimeError("this agent has no env: pass one to FACL.load or set_env")
         total = int(total_timesteps)
         if total < 0:
             raise ValueError(f"total_timesteps must be >= 0, got {total_timesteps}")
+        if log_interval is not None and int(log_interval) < 1:
+            raise ValueError(f"log_interval must be >= 1 or None, got {log_interval}")
+        hooks = as_callback(callback)
+        if reset_num_timesteps:
+            self.num_timesteps = 0
+            self._episode_num = 0
+            self.ep_info_buffer.clear()
+            self.ep_success_buffer.clear()
+        self._start_time = time.time_ns()
+        self._num_timesteps_at_start = self.num_timesteps
+        self._td_abs_sum, self._td_count = 0.0, 0
+        if not self._custom_logger:
+            self._logger = default_logger(
+                self.verbose, self.tensorboard_log, tb_log_name, reset_num_timesteps
+            )
+        track = log_interval is not None and writes_anything(self._logger)
         env = self.env
         bar = None
         if progress_bar:
@@ -799,40 +947,82 @@ class FACL:
         obs, info = env.reset(seed=seed)
         self._env_seeded = True
         action = self.begin(obs)
+        end_at = self.num_timesteps + total
+        if hooks is not None:
+            hooks.init_callback(self)
+            hooks.on_training_start(
+                {
+                    "self": self, "total_timesteps": end_at, "callback": hooks,
+                    "log_interval": log_interval, "tb_log_name": tb_log_name,
+                    "reset_num_timesteps": reset_num_timesteps, "progress_bar": progress_bar,
+                },
+                globals(),
+            )  # fmt: skip
+            hooks.on_rollout_start()
+        scal = self.arrays.scal
         ep_return, ep_len = 0.0, 0
         shown = 0
+        in_rollout = True
         try:
             for t in range(total):
+                executed = action
                 obs, reward, terminated, truncated, info = env.step(action)
                 self.num_timesteps += 1
                 ep_return += float(reward)
                 ep_len += 1
                 action = self.step(reward, obs, terminated, truncated)
+                if track:
+                    self._td_abs_sum += abs(scal[1])
+                    self._td_count += 1
                 if action is None:
-                    self.episodes.append(
-                        {
-                            "r": ep_return,
-                            "l": ep_len,
-                            "t": self.num_timesteps,
-                            "is_success": bool(info.get("is_success", False)),
-                            "collision": bool(info.get("collision", False)),
-                        }
-                    )
-                if callback is not None and callback(locals(), globals()) is False:
-                    break
+                    self._record_episode(ep_return, ep_len, info)
+                if hooks is not None:
+                    hooks.update_locals(
+                        step_locals(self, env, hooks, end_at, log_interval, executed, obs,
+                                    reward, terminated, truncated, info, action)
+                    )  # fmt: skip
+                    if not hooks.on_step():
+                        in_rollout = False  # SB3 skips on_rollout_end when a callback stops
+                        break
                 if action is None:
+                    if track and self._episode_num % log_interval == 0:
+                        self.dump_logs()
+                    if hooks is not None:
+                        hooks.on_rollout_end()
+                    in_rollout = False
                     ep_return, ep_len = 0.0, 0
                     if t + 1 < total:
                         obs, info = env.reset()
                         action = self.begin(obs)
+                        in_rollout = True
+                        if hooks is not None:
+                            hooks.on_rollout_start()
                 if bar is not None and (t + 1 - shown >= 1000 or t + 1 == total):
                     bar.update(t + 1 - shown)
                     shown = t + 1
+            if hooks is not None:
+                if in_rollout:
+                    hooks.on_rollout_end()
+                hooks.on_training_end()
         finally:
             if bar is not None:
                 bar.close()
             self._in_episode = False
         return self
+
+    def _record_episode(self, ep_return: float, ep_len: int, info: dict[str, Any]) -> None:
+        """Keep a finished episode in :attr:`episodes` and SB3's windows."""
+        episode = {
+            "r": ep_return,
+            "l": ep_len,
+            "t": self.num_timesteps,
+            "is_success": bool(info.get("is_success", False)),
+            "collision": bool(info.get("collision", False)),
+        }
+        self.episodes.append(episode)
+        self.ep_info_buffer.append(episode)
+        self.ep_success_buffer.append(episode["is_success"])
+        self._episode_num += 1
 
     def predict(
         self,
@@ -891,7 +1081,7 @@ class FACL:
             "rotations": list(self.rotations),
             "translations": None if self.translations is None else list(self.translations),
             "fis": self.fis.to_dict(),
-            "params": asdict(self.params),
+            "params": self.params.to_dict(),
             "seed": self.seed,
             "fast": self.fast,
             "num_timesteps": self.num_timesteps,
@@ -903,8 +1093,10 @@ class FACL:
         }
 
     def save(self, path: str | Path) -> Path:
-        """Save to ``path`` (``.npz`` appended if missing): numpy arrays and a JSON header,
-        no pickle. The header carries the task's settings (``task_config``, the dict of
+        """Save to ``path`` (``.npz`` appended if missing: SB3's ``CheckpointCallback``
+        path ``rl_model_N_steps.zip`` gives ``rl_model_N_steps.zip.npz``, which
+        :meth:`load` finds by either name): numpy arrays and a JSON header, no pickle.
+        The header carries the task's settings (``task_config``, the dict of
         :attr:`task_config`), the env id and its version, so that :meth:`load` and
         ``facl-nav run`` rebuild the task the policy learned. Returns the path written."""
         path = Path(path)
@@ -922,7 +1114,9 @@ class FACL:
     def load(cls, path: str | Path, env: gym.Env | None = None, **kwargs: Any) -> FACL:
         """Load a model saved by :meth:`save`, with its :attr:`task_config`. ``env``
         (optional, either body) must have the same task config (behaviour, version,
-        observation layout, reward options). ``kwargs`` may only be ``fast``.
+        observation layout, reward options). ``kwargs`` may be ``fast``, ``verbose`` and
+        ``tensorboard_log`` (as in the constructor; not saved with the model). ``path``
+        may also be given without its ``.npz`` (as SB3's callbacks name their files).
 
         A format-1 file (saved before the header carried the task's settings) is read as
         the version-0 task of its behaviour with the observation layout its header names
@@ -935,9 +1129,12 @@ class FACL:
         Raises :class:`FACLFileError` for a missing, corrupt or foreign file, or an env
         whose task config differs from the model's (the message names the fields).
         """
-        unknown = set(kwargs) - {"fast"}
+        unknown = set(kwargs) - set(_LOAD_KEYWORDS)
         if unknown:
-            raise TypeError(f"FACL.load takes only 'fast' as a keyword, got {sorted(unknown)}")
+            raise TypeError(
+                f"FACL.load takes only {', '.join(_LOAD_KEYWORDS)} as keywords,"
+                f" got {sorted(unknown)}"
+            )
         path = Path(path)
         if not path.exists() and path.with_name(path.name + ".npz").exists():
             path = path.with_name(path.name + ".npz")
@@ -990,6 +1187,7 @@ class FACL:
             raise
         except (KeyError, TypeError, ValueError) as exc:
             raise FACLFileError(f"{path} is a damaged FACL model: {exc!r}") from exc
+        agent._setup_logging(kwargs.get("verbose", 0), kwargs.get("tensorboard_log"), 100)
         agent.env = env
         return agent
 
