@@ -32,6 +32,10 @@ ABLATIONS = {
     "fused_no_min_turn": ("fused", "`min_turn_deg_s=0`"),
     "fused_paper_fronts": ("fused", "fused fronts at the v0 peaks 0.5 / 1.8 m (FACL preset)"),
     "fused_paper_bearing": ("fused", "fused bearing sets at the v0 peaks +-45 deg (FACL preset)"),
+    "fused_paper_sides": (
+        "fused",
+        "fused side sets at the v0 peaks 0.35 / 0.8 / 1.6 m (FACL preset)",
+    ),
     "goal_no_idle": ("goal", "`idle_reward=0` (the paper's still case)"),
     "goal_no_speed_scale": ("goal", "`speed_scaled_alignment=False`"),
     "goal_paper_s_p": ("goal", "`s_p=0.1` (the paper's, FACL preset)"),
@@ -93,11 +97,33 @@ def extra_heads(behaviour: str) -> list[str]:
     return []
 
 
-def table(title_rows: list[tuple[str, list[dict[str, Any]]]], behaviour: str) -> str:
+def paired_change(rows: list[dict[str, Any]], reference: list[dict[str, Any]] | None) -> str:
+    """Mean change (points) of the first metric against ``reference`` on the same seeds."""
+    if not reference or rows == reference:
+        return ""
+    ref = {r["seed"]: r["success_rate"] for r in reference}
+    pairs = [(r["success_rate"], ref[r["seed"]]) for r in rows if r["seed"] in ref]
+    if not pairs:
+        return "n/a"
+    diff = 100 * float(np.mean([a - b for a, b in pairs]))
+    return f"{diff:+.1f} ({len(pairs)} seeds)"
+
+
+def table(
+    title_rows: list[tuple[str, list[dict[str, Any]]]],
+    behaviour: str,
+    reference: list[dict[str, Any]] | None = None,
+) -> str:
+    """One markdown table; with ``reference`` (v1's rows) a last column gives each row's
+    paired mean change of the first metric against v1."""
     heads = ["variant"] + [h for h, _ in columns(behaviour)] + extra_heads(behaviour)
+    if reference:
+        heads.append("change vs v1, paired mean (points)")
     lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for title, rows in title_rows:
         cells = [cell(rows, k) for _, k in columns(behaviour)] + extra(rows, behaviour)
+        if reference:
+            cells.append(paired_change(rows, reference))
         lines.append("| " + " | ".join([title, *cells]) + " |")
     return "\n".join(lines)
 
@@ -126,7 +152,7 @@ def main() -> None:
         if not entries:
             continue
         print(f"\n#### {name}\n")
-        print(table(entries, b))
+        print(table(entries, b, rows_of(v1, b) if v1 else None))
         if v1 and v1.get("rule", {}).get(b):
             rule = v1["rule"][b]
             parts = ", ".join(

@@ -118,3 +118,15 @@ def test_run_reports_errors_clearly(
     code = main(["run", "--model", str(model), "--port", port, "--goal", "1", "1"])
     assert code == 1
     assert "cannot open robot port" in capsys.readouterr().err
+    # a model whose header lacks its task: a clear message, no traceback, nothing connected
+    with np.load(model, allow_pickle=False) as data:
+        content = {k: data[k] for k in data.files}
+    meta = json.loads(str(content["meta"]))
+    del meta["task"]
+    content["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "no_task.npz", **content)
+    code = main(
+        ["run", "--model", str(tmp_path / "no_task.npz"), "--port", port, "--goal", "1", "1"]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "header lacks ['task']" in err and "Traceback" not in err
