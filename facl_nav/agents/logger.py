@@ -22,11 +22,12 @@ The logger is any object with SB3's ``record(key, value, exclude=None)`` and
 JSON, TensorBoard: ``agent.set_logger(stable_baselines3.common.logger.configure(folder,
 ["stdout", "csv", "tensorboard"]))``), or :class:`Logger` of this module, which needs no
 SB3: :func:`configure` ``(folder, ["stdout", "csv"])`` writes ``folder/progress.csv`` in
-SB3's CSV format (``stable_baselines3.common.logger.read_csv`` or ``pandas.read_csv``
-reads it) and prints SB3's table. Without :meth:`~facl_nav.agents.facl.FACL.set_logger`,
-``learn`` makes one with :func:`default_logger`, as SB3 does: TensorBoard (SB3's logger)
-when the agent has a ``tensorboard_log`` folder, the built-in stdout table when
-``verbose >= 1``, else a logger without outputs (nothing recorded is written).
+SB3's CSV format (``pandas.read_csv`` reads it) and prints SB3's table.
+
+Without :meth:`~facl_nav.agents.facl.FACL.set_logger`, ``learn`` makes one with
+:func:`default_logger`, as SB3 does: TensorBoard (SB3's logger) when the agent has a
+``tensorboard_log`` folder, the built-in stdout table when ``verbose >= 1``, else a logger
+without outputs (then nothing is written, and ``learn`` skips its per-step statistics).
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ class HumanOutputFormat:
             if head and head != section:
                 rows.append((head + "/", ""))
                 section = head
-            rows.append(((f"    {tail}" if head else key)[: self.max_length], text[:50]))
+            rows.append(((f"   {tail}" if head else key)[: self.max_length], text[:50]))
         if not rows:
             return
         wk = max(len(k) for k, _ in rows)
