@@ -87,7 +87,7 @@ translation mm/s), ``collision``, ``is_success``, ``distance_to_goal`` (m), ``re
 
 ## Version History
 - v1 (``GoalSeeking-v1``, ``ObstacleAvoidance-v1``, ``FusedNavigation-v1``): the project's
-  reading (DESIGN.md section 4b), whose reward optimum is the behaviour itself. Same
+  reading (docs/design.md section 4b), whose reward optimum is the behaviour itself. Same
   observations, actions, physics and episode rules as v0; the paper's terms stay, and v1
   departs from them only by these named options (their values: the single table
   :data:`facl_nav.envs.task_config.VERSION_DEFAULTS`; each one is switched off alone in the
@@ -202,33 +202,74 @@ class NavEnv(TaskEnv):
         self.render_mode = render_mode
         # Every option is checked here, before any map is built (World checks them again).
         self._world_kwargs = World.check_options(rays_per_beam, sonar_noise_std, sonar_dropout)
-        self.map_options = check_map_options(map_options)
+        self._map_options = check_map_options(map_options)
         randomize = flag(randomize, "randomize", none="the default")
         spec = _DEFAULT_SCENARIO[self.task.name] if scenario is None else scenario
         self._random_maps = isinstance(spec, str) and spec == "random"
         self._fixed_scenario = None if self._random_maps else get_scenario(spec)
         if self._random_maps:
-            random_cluttered(np.random.default_rng(0), **self.map_options)  # check options now
+            random_cluttered(np.random.default_rng(0), **self._map_options)  # check options now
         if randomize is None:  # random starts and goals for goal seeking's default field
             randomize = scenario is None and self.task.name == "goal_seeking"
-        self.randomize = randomize
-        self.world: World | None = None
-        self.scenario: Scenario | None = None
+        self._randomize = bool(randomize)
+        self._world: World | None = None
+        self._scenario: Scenario | None = None
         self._renderer = None
+
+    # --- what a user reads: read-only (and TaskEnv's goal, start, poses, path, ...) -----
+    @property
+    def world(self) -> World | None:
+        """The simulated body (:class:`~facl_nav.envs.world.World`): the pymunk space of
+        the map's walls and obstacles and the robot (``world.pose``: x m, y m, theta rad in
+        the map's frame; ``world.segments``: every wall and obstacle edge, (M, 4) x0, y0,
+        x1, y1 m). Kept across resets while the map stays the same; None before the
+        first reset."""
+        return self._world
+
+    @property
+    def scenario(self) -> Scenario | None:
+        """The episode's map (:class:`~facl_nav.envs.scenarios.Scenario`): ``bounds``
+        (xmin, ymin, xmax, ymax, m), ``obstacles`` (polygons, (k, 2) vertices m),
+        ``start`` (x m, y m, theta rad), ``goal`` (x m, y m, or None), ``name``; in the
+        map's frame (x right, y up, theta counter-clockwise from x). None before the
+        first reset."""
+        return self._scenario
+
+    @property
+    def random_maps(self) -> bool:
+        """Does every reset draw a new random map (``scenario="random"``)?"""
+        return self._random_maps
+
+    @property
+    def randomize(self) -> bool:
+        """Does every reset draw a new start and goal in the fixed scenario's free space?"""
+        return self._randomize
+
+    @property
+    def map_options(self) -> dict[str, Any]:
+        """The options of the random maps (a copy; see
+        :func:`~facl_nav.envs.scenarios.random_cluttered`)."""
+        return dict(self._map_options)
+
+    @property
+    def sonar_options(self) -> dict[str, Any]:
+        """The simulated sonar's settings (a copy): ``rays_per_beam`` (rays across each
+        30 degree beam), ``sonar_noise_std`` (m), ``sonar_dropout`` (a probability)."""
+        return dict(self._world_kwargs)
 
     # --- episode ----------------------------------------------------------------------
     def _episode_scenario(self, options: Mapping[str, Any]) -> Scenario:
         if "scenario" in options:
             spec = options["scenario"]
             if isinstance(spec, str) and spec == "random":
-                scenario = random_cluttered(self.np_random, **self.map_options)
+                scenario = random_cluttered(self.np_random, **self._map_options)
             else:
                 scenario = get_scenario(spec)
         elif self._random_maps:
-            scenario = random_cluttered(self.np_random, **self.map_options)
+            scenario = random_cluttered(self.np_random, **self._map_options)
         else:
             scenario = self._fixed_scenario
-            if self.randomize:
+            if self._randomize:
                 scenario = self._draw(scenario, None, None)
         if "start" in options or "goal" in options:
             scenario = scenario.with_start_goal(
@@ -265,26 +306,26 @@ class NavEnv(TaskEnv):
 
     def _start_episode(self, options: dict[str, Any]) -> tuple[Reading, np.ndarray | None]:
         scenario = self._episode_scenario(options)
-        if self.world is None or not _same_map(self.world.scenario, scenario):
-            self.world = World(scenario, **self._world_kwargs)
-        self.scenario = scenario
-        self.world.scenario = scenario
-        self.world.set_pose(*scenario.start)
+        if self._world is None or not _same_map(self._world.scenario, scenario):
+            self._world = World(scenario, **self._world_kwargs)
+        self._scenario = scenario
+        self._world.scenario = scenario
+        self._world.set_pose(*scenario.start)
         goal = None if scenario.goal is None else np.asarray(scenario.goal, dtype=np.float64)
-        return self.world.reading(self.np_random), goal
+        return self._world.reading(self.np_random), goal
 
     def _execute(self, command: Command) -> tuple[Command, Reading]:
-        self.world.step(
+        self._world.step(
             command.trans_mm_s / 1000.0, math.radians(command.rot_deg_s), CONTROL_PERIOD
         )
-        return command, self.world.reading(self.np_random)
+        return command, self._world.reading(self.np_random)
 
     # --- rendering --------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to make")
             return None
-        if self.world is None:
+        if self._world is None:
             raise RuntimeError("call reset() before render()")
         from facl_nav.envs.render import Renderer
 

@@ -61,7 +61,7 @@ class Renderer:
             pg.draw.circle(surf, GOAL, px(*env.goal), max(3, int(env.task.goal_radius * scale)), 2)
             pg.draw.circle(surf, GOAL, px(*env.goal), 4)
         x, y, th = env.world.pose
-        sonar = env._reading.sonar
+        sonar = env.reading.sonar
         c, s = np.cos(th), np.sin(th)
         for (mx, my, mh), rng in zip(SONAR_MOUNTS, sonar):
             ox, oy = x + c * mx - s * my, y + s * mx + c * my
