@@ -117,7 +117,8 @@ class StepResult:
 
 
 def wrap_angle(a: float) -> float:
-    """The angle wrapped to (-pi, pi] (rad)."""
+    """The angle ``a`` (rad) wrapped to (-pi, pi]: the package's one angle wrapper (the
+    goal bearing, its rate, the P2OS heading and odometry)."""
     w = (a + math.pi) % (2 * math.pi) - math.pi
     return math.pi if w == -math.pi else w
 

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from facl_nav.envs import pioneer
+from facl_nav.envs.tasks import wrap_angle
 from facl_nav.p2os.codec import ProtocolError
 from facl_nav.p2os.params import RobotParams
 from facl_nav.p2os.protocol import (
@@ -52,12 +53,6 @@ HEADING_UNITS = 4096
 _SIP_FIXED = 20
 #: Bytes of one sonar reading: index byte and uint16 range.
 _SONAR_PAIR = 3
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle (rad) to (-pi, pi]."""
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
 
 
 def _int16(lo: int, hi: int) -> int:
