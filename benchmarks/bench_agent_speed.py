@@ -77,13 +77,13 @@ def train_rate_facl(steps: int, seed: int) -> float:
 
 
 def train_rate_ppo(steps: int, seed: int) -> tuple[float, dict]:
-    from facl_nav.agents.baselines import make_baseline
+    from facl_nav.agents.baselines import baseline_info, make_baseline
 
     model = make_baseline("ppo", FUSED, seed=seed)
     t0 = time.perf_counter()
     model.learn(steps)
     rate = model.num_timesteps / (time.perf_counter() - t0)
-    return rate, getattr(model, "facl_nav_info", {})
+    return rate, baseline_info(model)
 
 
 def main() -> None:

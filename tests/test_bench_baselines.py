@@ -81,13 +81,13 @@ def test_behaviour_from_make_kwargs_an_env_or_nothing() -> None:
 
 def test_make_baseline_on_a_v1_id_and_on_an_env_uses_the_behaviour() -> None:
     model = baselines.make_baseline("ppo", "facl_nav/ObstacleAvoidance-v1", seed=0)
-    info = model.facl_nav_info
+    info = baselines.baseline_info(model)
     assert info["task"] == "obstacle_avoidance" and info["hyperparameters"]["ent_coef"] == 0.01
     assert isinstance(model.action_space, gym.spaces.Discrete)
     env = gym.make("facl_nav/FusedNavigation-v1", action_type="continuous")
     model = baselines.make_baseline("ppo", env, seed=0)
-    assert model.facl_nav_info["task"] == "fused"
-    assert model.facl_nav_info["hyperparameters"]["gamma"] == 0.99
+    assert baselines.baseline_info(model)["task"] == "fused"
+    assert baselines.baseline_info(model)["hyperparameters"]["gamma"] == 0.99
 
 
 def test_linear_schedule_is_recorded_by_name() -> None:
@@ -101,7 +101,7 @@ def test_linear_schedule_is_recorded_by_name() -> None:
 def test_make_baseline_on_cpu_with_fixed_threads(algo: str) -> None:
     model = baselines.make_baseline(algo, baselines.FUSED, seed=3, torch_threads=1)
     assert str(model.device) == "cpu"
-    info = model.facl_nav_info
+    info = baselines.baseline_info(model)
     assert info["torch_threads"] == 1 and info["env_id"] == baselines.FUSED
     assert model.get_env().num_envs == baselines.hyperparameters(algo, baselines.FUSED)["n_envs"]
     expected = gym.spaces.Discrete if baselines.action_type(algo, baselines.FUSED) == "discrete" \

@@ -18,7 +18,8 @@ Everything an SB3 baseline needs to be compared fairly with FACL lives here:
   callers record it); results are reproducible for a given seed and thread count.
 * :func:`make_baseline`: builds the model on CPU (``device="cpu"``) over a ``DummyVecEnv``
   (never ``SubprocVecEnv``: the machines here have 2 cores and runs are parallelised
-  across processes instead).
+  across processes instead); :func:`baseline_info` says what it used for a model, and
+  :func:`algorithm_class` gives the SB3 class of an algorithm's name (to ``load`` a model).
 * :class:`StopAtBudget`: an SB3 callback that stops training at an exact env-step budget
   (PPO and DQN otherwise overshoot to the end of their rollout / train_freq chunk).
 
@@ -47,6 +48,7 @@ variants before relying on the choice.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -227,10 +229,29 @@ DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
 ALGORITHMS = tuple(HYPERPARAMS)
 
 
-def _algo_class(algo: str) -> type:
+def algorithm_class(algo: str) -> type:
+    """The SB3 class of ``algo`` (``"ppo"`` -> ``PPO``, any case); an unknown name is a
+    ValueError listing :data:`ALGORITHMS`. Imports Stable-Baselines3."""
+    key = _check_algo(algo)
     from stable_baselines3 import A2C, DQN, PPO, SAC
 
-    return {"ppo": PPO, "dqn": DQN, "a2c": A2C, "sac": SAC}[algo]
+    return {"ppo": PPO, "dqn": DQN, "a2c": A2C, "sac": SAC}[key]
+
+
+#: What :func:`make_baseline` recorded of each model it built, read by
+#: :func:`baseline_info`; weak keys, so that an entry goes with its model.
+_BUILT: weakref.WeakKeyDictionary[Any, dict[str, Any]] = weakref.WeakKeyDictionary()
+
+
+def baseline_info(model: Any) -> dict[str, Any]:
+    """What :func:`make_baseline` recorded of ``model`` (a copy): ``algo``, ``env_id``,
+    ``task`` (the behaviour whose table entry was used, None for the zoo base),
+    ``n_envs``, ``rescale_obs``, ``hyperparameters`` (JSON-friendly) and
+    ``torch_threads``. An empty dict for any other object (a loaded model, a FACL agent)."""
+    try:
+        return dict(_BUILT.get(model, {}))
+    except TypeError:  # not weak-referenceable: not a model make_baseline built
+        return {}
 
 
 def _check_algo(algo: str) -> str:
@@ -328,9 +349,9 @@ def make_baseline(
         **overrides: replace table entries (``n_envs`` and ``rescale_obs`` included).
 
     Returns:
-        The SB3 model; ``model.facl_nav_info`` records the behaviour whose table entry was
-        used (``task``, None for the zoo base), the hyperparameters and the torch thread
-        count.
+        The SB3 model; :func:`baseline_info` ``(model)`` gives the behaviour whose table
+        entry was used (``task``, None for the zoo base), the hyperparameters and the
+        torch thread count.
     """
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -370,8 +391,8 @@ def make_baseline(
         return wrap_observation(e) if rescale else e
 
     vec = DummyVecEnv([make_one for _ in range(n_envs)])
-    model = _algo_class(key)("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, **params)
-    model.facl_nav_info = {
+    model = algorithm_class(key)("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, **params)
+    _BUILT[model] = {
         "algo": key,
         "env_id": env_id,
         "task": task,

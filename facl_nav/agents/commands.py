@@ -258,7 +258,7 @@ def train_command(args: argparse.Namespace) -> int:
 
     _finish_training(
         args, out, agent, "FACL", env, _make_env(args.env, kwargs), kwargs,
-        agent._meta()["params"], train_s, model_path,
+        agent.params.to_dict(), train_s, model_path,
     )  # fmt: skip
     plot_partitions(agent.fis, out / "memberships.png", f"FACL {agent.task_name}: {agent.fis!r}")
     print(f"wrote {out}/: model.npz monitor.csv learning_curve.png trajectories.png"
@@ -285,7 +285,7 @@ def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> in
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
 
-    from facl_nav.agents.baselines import make_baseline
+    from facl_nav.agents.baselines import baseline_info, make_baseline
 
     algo = args.agent
     monitors: list[Any] = []
@@ -327,7 +327,7 @@ def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> in
 
     _finish_training(
         args, out, model, algo.upper(), monitors[0], _sb3_eval_env(algo, args.env, kwargs),
-        kwargs, model.facl_nav_info, train_s, out / "model.zip",
+        kwargs, baseline_info(model), train_s, out / "model.zip",
     )  # fmt: skip
     return 0
 
@@ -351,7 +351,7 @@ def _eval_sb3(args: argparse.Namespace) -> int:
 
     from stable_baselines3.common.base_class import BaseAlgorithm
 
-    from facl_nav.agents.baselines import _algo_class
+    from facl_nav.agents.baselines import algorithm_class
 
     summary_path = args.model.parent / "summary.json"
     algo = None
@@ -363,7 +363,7 @@ def _eval_sb3(args: argparse.Namespace) -> int:
             " the summary.json written by facl-nav train"
         )
     try:
-        model: BaseAlgorithm = _algo_class(algo).load(args.model, device="cpu")
+        model: BaseAlgorithm = algorithm_class(algo).load(args.model, device="cpu")
     except (zipfile.BadZipFile, ValueError, KeyError) as exc:
         raise SystemExit(f"facl-nav eval: {args.model} is not a {algo} model: {exc}") from None
     from facl_nav.agents.baselines import action_type

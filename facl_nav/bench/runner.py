@@ -38,6 +38,7 @@ import gymnasium as gym
 import numpy as np
 
 import facl_nav
+from facl_nav.agents.baselines import baseline_info
 from facl_nav.bench.agents import get_agent
 from facl_nav.bench.metrics import default_shortest_path_fn, evaluate, is_goal_directed
 
@@ -262,8 +263,8 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
         do_eval(clock.count, train_time)
     for env in eval_envs:
         env.close()
-    # SB3 models carry their hyperparameters and torch thread count (see baselines.py).
-    info = dict(getattr(agent, "facl_nav_info", {}) or {})
+    # SB3 models: their hyperparameters and torch thread count (baselines.baseline_info).
+    info = baseline_info(agent)
     return {
         "env_steps": clock.count,
         "budget_exact": clock.count == spec.steps or not entry.learns,
