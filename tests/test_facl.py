@@ -13,7 +13,7 @@ from facl_nav.agents.facl import (
     FACL,
     FACLFileError,
     FACLParams,
-    _Arrays,
+    LearnerArrays,
     directed_table,
     nb_begin,
     nb_step,
@@ -39,11 +39,11 @@ HAND = FACLParams(
 )  # fmt: skip
 
 
-def _fresh() -> _Arrays:
-    return _Arrays.zeros(2, 2, 2, HAND.beta0)
+def _fresh() -> LearnerArrays:
+    return LearnerArrays.zeros(2, 2, 2, HAND.beta0)
 
 
-def _begin(fast: bool, a: _Arrays, x: float, psi: np.ndarray) -> None:
+def _begin(fast: bool, a: LearnerArrays, x: float, psi: np.ndarray) -> None:
     P, tab, f = HAND.kernel_vector(), directed_table(0.0, False), TWO_RULES
     if fast:
         nb_begin(np.array([x]), f.peaks_flat, f.offsets, f.strides, a.v, a.q, a.counts, a.zc,
@@ -52,7 +52,7 @@ def _begin(fast: bool, a: _Arrays, x: float, psi: np.ndarray) -> None:
         ref_begin(f, a, np.array([x]), psi, P, tab, ACTIONS)
 
 
-def _step(fast: bool, a: _Arrays, x: float, r: float, psi: np.ndarray, term=False, end=False):
+def _step(fast: bool, a: LearnerArrays, x: float, r: float, psi: np.ndarray, term=False, end=False):
     P, tab, f = HAND.kernel_vector(), directed_table(0.0, False), TWO_RULES
     if fast:
         nb_step(np.array([x]), r, term, end, f.peaks_flat, f.offsets, f.strides, a.v, a.q,
@@ -165,7 +165,7 @@ def test_rho_zero_is_plain_td_lambda() -> None:
         p = FACLParams(gamma=0.9, lam=0.8, rho=rho, beta0=0.05, delta_bar_delta=False,
                        trace_floor=0.0)  # fmt: skip
         P, tab = p.kernel_vector(), directed_table(p.theta, p.directed)
-        a = _Arrays.zeros(fis.n_rules, 2, fis.n_slots, p.beta0)
+        a = LearnerArrays.zeros(fis.n_rules, 2, fis.n_slots, p.beta0)
         psi = np.ones((fis.n_slots, 2))
         ref_begin(fis, a, xs[0], psi, P, tab, ACTIONS)
         for x, r in zip(xs[1:], rewards[1:]):
@@ -216,7 +216,7 @@ def test_numba_and_numpy_paths_give_identical_runs(env_id: str) -> None:
         agent = FACL(gym.make(env_id), seed=7, fast=fast).learn(1500)
         runs.append(agent)
     ref, fast = runs
-    for name in _Arrays.SAVED:
+    for name in LearnerArrays.SAVED:
         assert np.array_equal(getattr(ref.arrays, name), getattr(fast.arrays, name)), name
     assert ref.episodes == fast.episodes
 
@@ -234,7 +234,7 @@ def test_save_load_round_trip_is_exact(tmp_path) -> None:
     path = agent.save(tmp_path / "model")
     assert path.suffix == ".npz"
     again = FACL.load(path, env=gym.make(GOAL))
-    for name in _Arrays.SAVED:
+    for name in LearnerArrays.SAVED:
         assert np.array_equal(getattr(agent.arrays, name), getattr(again.arrays, name)), name
     assert again.params == agent.params and again.num_timesteps == 800
     obs = np.array([[0.3, 2.0], [-1.0, 5.0], [3.0, 0.2]], dtype=np.float32)
@@ -344,6 +344,32 @@ def test_load_of_random_bytes_says_what_a_model_is(tmp_path) -> None:
 # --- presets, errors, predict ----------------------------------------------------------
 
 
+def test_the_kernels_read_named_parameter_slots() -> None:
+    import inspect
+    import re
+
+    from facl_nav.agents import facl as module
+
+    p = FACLParams(
+        gamma=0.8, lam=0.7, lam_actor=0.6, rho=0.5, s_p=0.4, dbd_kappa=0.03, dbd_decrease=0.2,
+        dbd_average=0.7, beta_min=0.001, beta0=0.01, beta_max=0.05, trace_floor=1e-9,
+        actor_lr=0.9,
+    )  # fmt: skip
+    expected = {
+        "_P_GAMMA": 0.8, "_P_GL": 0.8 * 0.7, "_P_GLA": 0.8 * 0.6, "_P_GRHO": 0.8 * 0.5,
+        "_P_SP": 0.4, "_P_KAPPA": 0.03, "_P_DEC": 0.8, "_P_AVG": 0.7, "_P_1MAVG": 1.0 - 0.7,
+        "_P_BMIN": 0.001, "_P_BMAX": 0.05, "_P_FLOOR": 1e-9, "_P_ALR": 0.9, "_P_DBD": 1.0,
+    }  # fmt: skip
+    vector = p.kernel_vector()
+    assert len(vector) == module._P_SIZE == len(expected)
+    assert sorted(getattr(module, name) for name in expected) == list(range(len(expected)))
+    for name, value in expected.items():
+        assert vector[getattr(module, name)] == value, name
+    assert FACLParams(residual=False).kernel_vector()[module._P_GRHO] == 0.0
+    assert FACLParams(delta_bar_delta=False).kernel_vector()[module._P_DBD] == 0.0
+    assert not re.search(r"\bP\[\d", inspect.getsource(module)), "a bare index into P"
+
+
 def test_presets_and_overrides() -> None:
     goal = FACL(gym.make(GOAL))
     assert (goal.params.theta, goal.params.lam, goal.params.lam_actor) == (50.0, 0.9, 0.9)
@@ -379,7 +405,7 @@ def test_predict_single_batch_and_bad_shapes() -> None:
         agent.predict(obs[:3])
     with pytest.raises(ValueError, match="NaN"):
         agent.predict(np.full(6, np.nan))
-    before = {name: getattr(agent.arrays, name).copy() for name in _Arrays.SAVED}
+    before = {name: getattr(agent.arrays, name).copy() for name in LearnerArrays.SAVED}
     rng_state = agent.rng.bit_generator.state
     stochastic, _ = agent.predict(np.repeat(batch, 30, axis=0))  # predicting learns nothing
     assert len(np.unique(stochastic)) > 1, "the stochastic election should explore"

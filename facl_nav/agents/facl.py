@@ -250,8 +250,9 @@ def random_exploration(q: np.ndarray, psi: np.ndarray, s_p: float) -> np.ndarray
 
 
 @dataclass
-class _Arrays:
-    """The learner's state. N rules, J actions, S = 2^n slots."""
+class LearnerArrays:
+    """The learner's state (:attr:`FACL.arrays`): N rules, J actions, S = 2^n slots.
+    The step functions update these arrays in place."""
 
     v: np.ndarray  # (N,) critic conclusions
     q: np.ndarray  # (N, J) action qualities
@@ -270,7 +271,7 @@ class _Arrays:
     out: np.ndarray  # (2,) global command: rotation deg/s, translation mm/s
 
     @classmethod
-    def zeros(cls, n_rules: int, n_actions: int, n_slots: int, beta0: float) -> _Arrays:
+    def zeros(cls, n_rules: int, n_actions: int, n_slots: int, beta0: float) -> LearnerArrays:
         return cls(
             v=np.zeros(n_rules),
             q=np.zeros((n_rules, n_actions)),
@@ -301,7 +302,7 @@ def _ref_value(rules: np.ndarray, phi: np.ndarray, v: np.ndarray) -> float:
     return total
 
 
-def _ref_elect(a: _Arrays, psi: np.ndarray, P: np.ndarray, rho_tab: np.ndarray) -> None:
+def _ref_elect(a: LearnerArrays, psi: np.ndarray, P: np.ndarray, rho_tab: np.ndarray) -> None:
     """(17)/(20): elect an action in every firing rule; (25) count it."""
     for s in range(len(a.rules)):
         if a.phi[s] <= 0.0:
@@ -317,7 +318,7 @@ def _ref_elect(a: _Arrays, psi: np.ndarray, P: np.ndarray, rho_tab: np.ndarray) 
         a.counts[i, best] += 1  # (25)
 
 
-def _ref_command(a: _Arrays, actions: np.ndarray) -> None:
+def _ref_command(a: LearnerArrays, actions: np.ndarray) -> None:
     """(4) the global action: phi-weighted sum of the elected actions (deg/s, mm/s)."""
     rot = trans = 0.0
     for s in range(len(a.rules)):
@@ -327,7 +328,7 @@ def _ref_command(a: _Arrays, actions: np.ndarray) -> None:
     a.out[0], a.out[1] = rot, trans
 
 
-def _ref_add_traces(a: _Arrays) -> None:
+def _ref_add_traces(a: LearnerArrays) -> None:
     """The phi_{t+1} terms of (18) and (19)."""
     for s in range(len(a.rules)):
         if a.elected[s] >= 0:
@@ -337,7 +338,7 @@ def _ref_add_traces(a: _Arrays) -> None:
 
 def ref_begin(
     fis: GridFIS,
-    a: _Arrays,
+    a: LearnerArrays,
     x: np.ndarray,
     psi: np.ndarray,
     P: np.ndarray,
@@ -356,7 +357,7 @@ def ref_begin(
 
 def ref_step(
     fis: GridFIS,
-    a: _Arrays,
+    a: LearnerArrays,
     x: np.ndarray,
     reward: float,
     terminal: bool,
@@ -701,7 +702,7 @@ class FACL:
         self._psi = _PsiStream(self.rng, self.fis.n_slots, len(self.actions))
         self._P = self.params.kernel_vector()
         self._rho_tab = directed_table(self.params.theta, self.params.directed)
-        self.arrays = _Arrays.zeros(
+        self.arrays = LearnerArrays.zeros(
             self.fis.n_rules, len(self.actions), self.fis.n_slots, self.params.beta0
         )
         self.num_timesteps = 0
@@ -1103,7 +1104,7 @@ class FACL:
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {name: getattr(self.arrays, name) for name in _Arrays.SAVED}
+        arrays = {name: getattr(self.arrays, name) for name in LearnerArrays.SAVED}
         arrays["psi_buffer"] = self._psi.buffer
         arrays["meta"] = np.array(json.dumps(self._meta()))
         with open(path, "wb") as fh:
@@ -1159,7 +1160,7 @@ class FACL:
                 kwargs.get("fast", meta.get("fast", True)),
                 meta["params"],
             )
-            for name in _Arrays.SAVED:
+            for name in LearnerArrays.SAVED:
                 ref = getattr(agent.arrays, name)
                 arr = content[name]
                 if arr.shape != ref.shape or arr.dtype != ref.dtype:
@@ -1276,7 +1277,7 @@ _HEADER_KEYS_V2: dict[str, tuple[type, ...]] = {
     "task_config": (dict,),
     "env_id": (str, type(None)),
 }
-_ARRAY_KEYS = (*_Arrays.SAVED, "psi_buffer")
+_ARRAY_KEYS = (*LearnerArrays.SAVED, "psi_buffer")
 #: The first bytes of a zip archive (an ``.npz`` file is one).
 _ZIP_MAGIC = b"PK\x03\x04"
 
