@@ -30,7 +30,7 @@ ENV_SPECS: dict[str, tuple[str, int | None, dict]] = {
         1000,
         {"task": "fused"},
     ),
-    # v1: the project's reading of the rewards (DESIGN.md section 4b); everything else as v0.
+    # v1: the project's reading of the rewards (docs/design.md section 4b); everything else as v0.
     "facl_nav/GoalSeeking-v1": (
         "facl_nav.envs.nav_env:NavEnv",
         1000,

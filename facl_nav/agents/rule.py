@@ -2,7 +2,7 @@
 
 It reads the same observations as the learners and sends the same continuous actions; it
 learns nothing. Written as a careful engineer would write a reactive controller in a few
-lines (DESIGN.md section 4b), with the paper's action limits (20 deg/s, 350 mm/s):
+lines (docs/design.md section 4b), with the paper's action limits (20 deg/s, 350 mm/s):
 
 * fused navigation: if the front groups read under ``front_m`` (0.6 m) or a side group
   under ``side_m`` (0.45 m), and that obstacle is not farther than a goal ahead, turn
@@ -30,7 +30,7 @@ import numpy as np
 from facl_nav.agents.facl import observation_batch
 from facl_nav.envs.tasks import MAX_TRANSLATION_MM_S, Task
 
-#: Front and side distances (m) under which the rule avoids. DESIGN.md's reference rule
+#: Front and side distances (m) under which the rule avoids. docs/design.md's reference rule
 #: has 0.8 m in front; 0.6 m is better (fusion, 100 random maps of seeds 200000-200099,
 #: none of them an evaluation seed: 91 % success against 88 % at 0.8 m, 0 % collisions).
 FRONT_M = 0.6

@@ -85,6 +85,16 @@ integer (an integer dtype, or a float with no fraction) in range.
 ``pose`` (x m, y m, theta rad), ``sonar`` (8 ranges, m), ``command`` (rotation deg/s,
 translation mm/s), ``collision``, ``is_success``, ``distance_to_goal`` (m), ``reward_terms``.
 
+## Attributes (``env.unwrapped``, read-only)
+To draw or log an episode: ``world`` (the pymunk world), ``scenario`` (bounds, obstacles,
+start, goal), ``goal`` (x, y m), ``start`` and ``pose`` (x m, y m, theta rad), ``poses``
+(one row per reset and step), ``path`` (the (x, y) positions), ``reading`` (the last
+sonar, pose and collision), ``last_command``, ``episode_steps``, ``episode_return``,
+``task`` and ``task_config``; and ``random_maps``, ``randomize``, ``map_options``,
+``sonar_options``. Positions are in metres in the map's frame (x right, y up), headings in
+radians counter-clockwise from x, wrapped to (-pi, pi]. Each is documented on
+:class:`NavEnv` and :class:`~facl_nav.envs.base.TaskEnv`.
+
 ## Version History
 - v1 (``GoalSeeking-v1``, ``ObstacleAvoidance-v1``, ``FusedNavigation-v1``): the project's
   reading (docs/design.md section 4b), whose reward optimum is the behaviour itself. Same

@@ -1,6 +1,6 @@
 """A task's settings as one validated, frozen, JSON-safe object.
 
-Everything that defines a task (DESIGN.md section 4b) lives in a :class:`TaskConfig`: the
+Everything that defines a task (docs/design.md section 4b) lives in a :class:`TaskConfig`: the
 behaviour, the version of its reward, the action and observation layout, and the reward
 options. The simulated env and the P2OS env both build their task from one, and a saved
 FACL model carries one, so that the robot runs the task its policy learned.
@@ -62,7 +62,7 @@ class _VersionDefault:
 #: The default of every task option of a constructor: "the value of the task's version".
 VERSION_DEFAULT: Any = _VersionDefault()
 
-#: The options of version 0, the paper's reward (section 4 as read in DESIGN.md).
+#: The options of version 0, the paper's reward (section 4 as read in docs/design.md).
 _PAPER: dict[str, Any] = {
     "action_type": "continuous",
     "include_raw_sonar": False,
@@ -82,7 +82,7 @@ _PAPER: dict[str, Any] = {
 
 #: (behaviour, version) -> the default of every option: the single source of truth of what
 #: a version is. Version 0 is the paper's reward and never changes; version 1 is the
-#: project's reading (DESIGN.md section 4b).
+#: project's reading (docs/design.md section 4b).
 VERSION_DEFAULTS: dict[tuple[str, int], dict[str, Any]] = {
     ("goal_seeking", 0): {**_PAPER},
     ("obstacle_avoidance", 0): {**_PAPER},

@@ -2,9 +2,9 @@
 
 A task knows nothing of the body that produced the readings: the simulated pymunk robot
 and the physical Pioneer over P2OS feed it the same :class:`Reading` and get the same
-observations and rewards back (DESIGN.md section 1).
+observations and rewards back (docs/design.md section 1).
 
-Rewards follow section 4 of the paper with the sign reading of DESIGN.md section 4:
+Rewards follow section 4 of the paper with the sign reading of docs/design.md section 4:
 
 goal seeking (4.1), with theta = theta_Rb after the step and theta_dot its rate over the step:
   far from the goal: +1 if theta * theta_dot < 0 and Vit = 0 (turning towards it on the spot),
@@ -16,7 +16,7 @@ obstacle avoidance (4.2), from the sonar groups of the state the action was chos
   +1 if min(right groups) > min(left groups) and Vrot < 0, -1 otherwise.
 fusion (4.3): 0.7 * avoidance + 0.3 * goal seeking.
 
-Version 1 (the ``-v1`` ids, DESIGN.md section 4b) keeps these terms and departs from them
+Version 1 (the ``-v1`` ids, docs/design.md section 4b) keeps these terms and departs from them
 only through the named options below, each traceable to the paper's terms and measured
 alone in benchmarks/RESULTS.md; their v1 values are in
 :data:`facl_nav.envs.task_config.VERSION_DEFAULTS`.
@@ -152,7 +152,7 @@ def goal_reward(
     idle_reward: float = 0.0,
     speed_scaled: bool = False,
 ) -> float:
-    """The goal-seeking reinforcement of section 4.1 (DESIGN.md sign reading).
+    """The goal-seeking reinforcement of section 4.1 (docs/design.md sign reading).
 
     Two v1 options (defaults: the paper): ``idle_reward`` is the value of the "still" case
     (theta * theta_dot = 0 and Vit = 0, far from the goal; the paper's 0), and with

@@ -1,7 +1,7 @@
 """P2OS protocol constants: packet framing, command numbers, argument and packet types.
 
 These are the numbers of the Pioneer's P2OS/ARCOS serial protocol (see ``docs/p2os.md``
-and DESIGN.md section 5). Client -> robot packets carry a command number in ``body[0]``;
+and docs/design.md section 5). Client -> robot packets carry a command number in ``body[0]``;
 robot -> client packets carry a packet type there.
 """
 
