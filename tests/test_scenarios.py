@@ -111,3 +111,108 @@ def test_free_grid_matches_brute_force(name):
                 and s.inside_obstacle(x, y) is None
             )
             assert grid.free[r, c] == free, (x, y)
+
+
+# --- the draws of every seed are pinned: the recorded results use these maps -------------
+
+#: What ``reset(seed=s)`` of facl_nav/FusedNavigation-v1 drew before the generator was made
+#: faster (issue 9): the number of obstacles, the first obstacle's vertices, start, goal.
+PINNED_FUSED_V1 = {
+    0: (
+        7,
+        [[8.63778666924695, 6.0924672288149395], [8.771380893469367, 5.774306117197828],
+         [9.064748535917847, 5.897489690468813], [8.93115431169543, 6.215650802085925]],
+        (1.1942113110506498, 8.636511016824484, -2.478746263017324),
+        (3.45, 2.45),
+    ),
+    100000: (
+        4,
+        [[4.742771997574373, 2.284167282835268], [6.932872948621306, 2.4585870808189187],
+         [6.916794378929568, 2.660477526630877], [4.928583873694592, 2.502136298338965],
+         [4.787135433509462, 4.278232630032889], [4.5852449876975045, 4.2621540603411505]],
+        (1.6759286174145194, 2.3472176589168647, -0.24456589493043213),
+        (0.65, 9.35),
+    ),
+    100299: (
+        7,
+        [[8.592966836436606, 4.157425736168114], [7.155834097270848, 4.104235015821291],
+         [8.080110321754288, 2.889243950287824]],
+        (0.523086123136903, 2.031693824796197, 0.6303614308073948),
+        (7.8500000000000005, 1.1500000000000001),
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", sorted(PINNED_FUSED_V1))
+def test_random_maps_of_pinned_seeds_are_bit_identical(seed):
+    import gymnasium as gym
+
+    import facl_nav  # noqa: F401
+
+    n, first, start, goal = PINNED_FUSED_V1[seed]
+    for env_id in ("facl_nav/FusedNavigation-v1", "facl_nav/ObstacleAvoidance-v1"):
+        env = gym.make(env_id)
+        _, info = env.reset(seed=seed)
+        scenario = env.unwrapped.scenario
+        assert len(scenario.obstacles) == n
+        assert scenario.obstacles[0].tolist() == first  # exact floats, not approx
+        assert scenario.start == start and scenario.goal == goal
+        assert info["pose"].tolist() == list(start)
+        assert OccupancyGrid(scenario).connected(start[:2], goal)
+
+
+def test_random_starts_and_goals_of_pinned_seeds_are_bit_identical():
+    import gymnasium as gym
+
+    import facl_nav  # noqa: F401
+
+    env = gym.make("facl_nav/GoalSeeking-v1")
+    pinned = {
+        0: ((9.326978671376386, 8.20409735239362, -3.03774645687452), (8.55, 6.25)),
+        100000: ((5.8012648415214825, 0.5572535917444417, -1.8199754639960868), (1.25, 8.05)),
+    }
+    for seed, (start, goal) in pinned.items():
+        obs, _ = env.reset(seed=seed)
+        assert env.unwrapped.scenario.start == start and env.unwrapped.scenario.goal == goal
+    assert obs.tolist() == [-2.3465540409088135, 8.76671314239502]
+
+
+def test_grid_connected_agrees_with_region_labels():
+    """The flood fill of OccupancyGrid.connected answers as the regions of labels do, on
+    maps with walled-off pockets."""
+    from facl_nav.envs import geometry
+
+    rng = np.random.default_rng(11)
+    walls = get_scenario(
+        {"bounds": [0, 0, 10, 10], "obstacles": [[[4.9, 0], [5.1, 0], [5.1, 10], [4.9, 10]]]}
+    )
+    for scenario in [walls] + [random_cluttered(rng, n_obstacles=12) for _ in range(20)]:
+        grid = OccupancyGrid(scenario)
+        labels = grid.labels
+        cells = np.argwhere(grid.free)
+        for a, b in cells[rng.integers(len(cells), size=(40, 2))]:
+            same = labels[tuple(a)] == labels[tuple(b)]
+            assert geometry.grid_connected(grid.free, *a, *b) == same
+    assert not OccupancyGrid(walls).connected((2, 5), (8, 5))
+    assert OccupancyGrid(walls).connected((2, 5), (2, 9))
+
+
+def test_free_grid_matches_brute_force_on_many_maps_and_both_clearances():
+    from facl_nav.envs import geometry
+    from facl_nav.envs.scenarios import START_CLEARANCE
+
+    rng = np.random.default_rng(3)
+    for scenario in [random_cluttered(rng) for _ in range(8)] + [get_scenario("open_field")]:
+        for clearance in (0.25, START_CLEARANCE):
+            grid = OccupancyGrid(scenario, clearance=clearance)
+            brute = np.array(
+                [
+                    [
+                        geometry.point_segments_distance(x, y, scenario.segments) > clearance
+                        and scenario.inside_obstacle(x, y) is None
+                        for x in grid.xs
+                    ]
+                    for y in grid.ys
+                ]
+            )
+            assert np.array_equal(grid.free, brute)

@@ -86,3 +86,116 @@ def test_noise_and_dropout_need_and_use_the_generator():
     assert np.all((a >= 0.1) & (a <= 5.0))
     with pytest.raises(ValueError, match="sonar_dropout"):
         World(get_scenario("open_field"), sonar_dropout=1.5)
+
+
+class _NewSpaceWorld:
+    """The world as it was before spaces were recycled (issue 9): a new pymunk space, the
+    map's segments added in order, then the robot; World.step's own velocity rule."""
+
+    def __init__(self, scenario):
+        import pymunk
+
+        from facl_nav.envs.pioneer import MASS
+
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        space.collision_slop = 0.001
+        space.add(*(pymunk.Segment(space.static_body, (s[0], s[1]), (s[2], s[3]), 0.0)
+                    for s in scenario.segments.tolist()))  # fmt: skip
+        self.body = pymunk.Body(MASS, pymunk.moment_for_circle(MASS, 0.0, RADIUS))
+        shape = pymunk.Circle(self.body, RADIUS)
+        shape.friction = shape.elasticity = 0.0
+        space.add(self.body, shape)
+        self.space = space
+
+    def set_pose(self, x, y, theta):
+        b = self.body
+        b.position, b.angle, b.velocity, b.angular_velocity = (x, y), theta, (0.0, 0.0), 0.0
+        self.space.reindex_shapes_for_body(b)
+
+    def step(self, v, w, dt):
+        a = self.body.angle
+        vx, vy = v * math.cos(a), v * math.sin(a)
+        normals = []
+
+        def collect(arbiter):
+            n = arbiter.normal
+            normals.append(-n if arbiter.shapes[0].body is not self.body else n)
+
+        self.body.each_arbiter(collect)
+        for n in normals:
+            into = vx * n.x + vy * n.y
+            if into > 0.0:
+                vx, vy = vx - into * n.x, vy - into * n.y
+        self.body.velocity, self.body.angular_velocity = (vx, vy), w
+        self.space.step(dt)
+
+    @property
+    def pose(self):
+        x, y = self.body.position
+        a = self.body.angle
+        return np.array([x, y, math.atan2(math.sin(a), math.cos(a))])
+
+
+def test_a_world_in_a_recycled_space_moves_as_in_a_new_space_contacts_included():
+    """Worlds take pymunk spaces left by earlier worlds; driving at random into walls and
+    corners (contacts with two segments at once) gives the poses a new space gives."""
+    from facl_nav.envs import world as world_module
+    from facl_nav.envs.scenarios import random_cluttered
+
+    rng = np.random.default_rng(3)
+    recycled = contacts = 0
+    for k in range(40):
+        scenario = random_cluttered(rng)
+        World(random_cluttered(np.random.default_rng(1000 + k)))  # leaves its space behind
+        world, reference = World(scenario), _NewSpaceWorld(scenario)
+        recycled += world._sim in world_module._POOL
+        for w in (world, reference):
+            w.set_pose(*scenario.start)
+        for v, turn in np.random.default_rng(k).uniform(-1, 1, (200, 2)):
+            world.step(0.35 * (v + 1), turn, 0.1)
+            reference.step(0.35 * (v + 1), turn, 0.1)
+            contacts += world.clearance() < 0.0
+            assert np.array_equal(world.pose, reference.pose), k
+    assert recycled == 40 and contacts > 100
+
+
+def test_a_new_world_forgets_the_contacts_of_the_world_whose_space_it_takes():
+    """The world that left its space behind ended pressed against a wall; the next world
+    in that space moves as one in a new space (no push out of the old contact, no
+    velocity taken off along its normal)."""
+    from facl_nav.envs import world as world_module
+
+    scenario = get_scenario("open_field")
+    world = World(scenario)
+    world.set_pose(9.6, 5.0, 0.0)
+    for _ in range(6):
+        world.step(0.35, 0.0, 0.1)
+    assert world.clearance() < 0.0  # in contact with the wall at x = 10
+    sim = world._sim
+    del world
+    again, reference = World(scenario), _NewSpaceWorld(scenario)
+    assert again._sim is sim and sim in world_module._POOL
+    for w in (again, reference):
+        w.set_pose(5.0, 5.0, 0.0)
+    for _ in range(3):
+        again.step(0.35, 0.1, 0.1)
+        reference.step(0.35, 0.1, 0.1)
+        assert np.array_equal(again.pose, reference.pose)
+    assert again.pose[0] > 5.1
+
+
+def test_a_space_still_held_elsewhere_is_not_recycled():
+    from facl_nav.envs import world as world_module
+
+    old = World(get_scenario("cluttered"))
+    kept_space, kept_body = old.space, old.body
+    del old
+    new = World(get_scenario("open_field"))
+    assert new.space is not kept_space
+    assert len(kept_space.shapes) == len(get_scenario("cluttered").segments) + 1
+    assert kept_body.space is kept_space
+    (held,) = [s for s in world_module._POOL if s.space is kept_space]
+    assert not held.idle()  # its world is gone, but the space is still in use
+    del kept_space, kept_body
+    assert held.idle()

@@ -129,6 +129,12 @@ def point_in_polygon(px: float, py: float, poly: np.ndarray) -> bool:
     return inside
 
 
+#: Width (m) of the band around the clearance where :func:`free_grid` decides a cell by
+#: the exact arithmetic of :func:`point_segments_distance`; outside it a faster estimate
+#: (a product instead of a division and no square root, off by under 1e-14 m) decides.
+GRID_EXACT_BAND = 1e-9
+
+
 @njit(cache=True)
 def free_grid(
     xs: np.ndarray,
@@ -141,38 +147,139 @@ def free_grid(
     """Boolean grid (len(ys), len(xs)): cell centre outside every polygon and farther
     than ``clearance`` (m) from every segment. Polygons are packed: polygon k is
     ``poly_points[poly_starts[k]:poly_starts[k + 1]]``. ``xs`` and ``ys`` are evenly spaced
-    cell centres; each segment and polygon only visits the cells of its bounding box."""
+    cell centres (m).
+
+    The answer is that of :func:`point_in_polygon` and :func:`point_segments_distance` at
+    every cell centre. Each polygon is filled row by row, its edges' crossings of the row
+    found once (a cell is inside when an odd number of them lie to the right of its
+    centre, as in :func:`point_in_polygon`); then each segment visits the cells of its
+    bounding box grown by ``clearance`` that are still free, and a cell whose estimated
+    distance lies within :data:`GRID_EXACT_BAND` of ``clearance`` is decided by the exact
+    arithmetic of :func:`point_segments_distance`.
+    """
     ny, nx = ys.shape[0], xs.shape[0]
     occupied = np.zeros((ny, nx), dtype=np.bool_)
     x0, y0 = xs[0], ys[0]
     dx = xs[1] - xs[0] if nx > 1 else 1.0
     dy = ys[1] - ys[0] if ny > 1 else 1.0
-    one = np.empty((1, 4))
-    for k in range(segs.shape[0]):
-        lo_x = min(segs[k, 0], segs[k, 2]) - clearance
-        hi_x = max(segs[k, 0], segs[k, 2]) + clearance
-        lo_y = min(segs[k, 1], segs[k, 3]) - clearance
-        hi_y = max(segs[k, 1], segs[k, 3]) + clearance
-        c0 = max(0, int(np.floor((lo_x - x0) / dx)))
-        c1 = min(nx - 1, int(np.ceil((hi_x - x0) / dx)))
-        r0 = max(0, int(np.floor((lo_y - y0) / dy)))
-        r1 = min(ny - 1, int(np.ceil((hi_y - y0) / dy)))
-        one[0, :] = segs[k, :]
-        for r in range(r0, r1 + 1):
-            for c in range(c0, c1 + 1):
-                if not occupied[r, c] and point_segments_distance(xs[c], ys[r], one) <= clearance:
-                    occupied[r, c] = True
+    crossings = np.empty(max(poly_points.shape[0], 1))
     for k in range(poly_starts.shape[0] - 1):
         poly = poly_points[poly_starts[k] : poly_starts[k + 1]]
+        n = poly.shape[0]
         c0 = max(0, int(np.floor((poly[:, 0].min() - x0) / dx)))
         c1 = min(nx - 1, int(np.ceil((poly[:, 0].max() - x0) / dx)))
         r0 = max(0, int(np.floor((poly[:, 1].min() - y0) / dy)))
         r1 = min(ny - 1, int(np.ceil((poly[:, 1].max() - y0) / dy)))
         for r in range(r0, r1 + 1):
+            py = ys[r]
+            m = 0
+            j = n - 1
+            for i in range(n):  # the crossings of point_in_polygon, once per row
+                xi = poly[i, 0]
+                yi = poly[i, 1]
+                xj = poly[j, 0]
+                yj = poly[j, 1]
+                if (yi > py) != (yj > py):
+                    crossings[m] = xi + (py - yi) * (xj - xi) / (yj - yi)
+                    m += 1
+                j = i
+            if m == 0:
+                continue
             for c in range(c0, c1 + 1):
-                if not occupied[r, c] and point_in_polygon(xs[c], ys[r], poly):
+                px = xs[c]
+                inside = False
+                for q in range(m):
+                    if px < crossings[q]:
+                        inside = not inside
+                if inside:
                     occupied[r, c] = True
+    near2 = max(clearance - GRID_EXACT_BAND, 0.0) ** 2
+    far2 = (clearance + GRID_EXACT_BAND) ** 2
+    for k in range(segs.shape[0]):
+        ax = segs[k, 0]
+        ay = segs[k, 1]
+        ex = segs[k, 2] - ax
+        ey = segs[k, 3] - ay
+        ll = ex * ex + ey * ey
+        inv_ll = 1.0 / ll if ll > _EPS else 0.0
+        c0 = max(0, int(np.floor((min(ax, segs[k, 2]) - clearance - x0) / dx)))
+        c1 = min(nx - 1, int(np.ceil((max(ax, segs[k, 2]) + clearance - x0) / dx)))
+        r0 = max(0, int(np.floor((min(ay, segs[k, 3]) - clearance - y0) / dy)))
+        r1 = min(ny - 1, int(np.ceil((max(ay, segs[k, 3]) + clearance - y0) / dy)))
+        for r in range(r0, r1 + 1):
+            py = ys[r]
+            for c in range(c0, c1 + 1):
+                if occupied[r, c]:
+                    continue
+                px = xs[c]
+                t = min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) * inv_ll))
+                qx = ax + t * ex - px
+                qy = ay + t * ey - py
+                d2 = qx * qx + qy * qy
+                if d2 < near2:
+                    occupied[r, c] = True
+                elif d2 <= far2:  # too close to call: point_segments_distance's arithmetic
+                    t = 0.0
+                    if ll > _EPS:
+                        t = ((px - ax) * ex + (py - ay) * ey) / ll
+                        t = min(1.0, max(0.0, t))
+                    qx = ax + t * ex - px
+                    qy = ay + t * ey - py
+                    if np.sqrt(qx * qx + qy * qy) <= clearance:
+                        occupied[r, c] = True
     return ~occupied
+
+
+@njit(cache=True)
+def grid_connected(free: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
+    """Is cell (r1, c1) reachable from cell (r0, c0) through 8-connected ``True`` cells of
+    ``free`` (both cells included; False if either is not free)?
+
+    A depth-first flood fill from (r0, c0) that stops on reaching (r1, c1); each cell's
+    neighbours are pushed farthest from (r1, c1) first, so that the nearest is searched
+    first. In the worst case (no path) it visits the whole free region of (r0, c0).
+    """
+    ny, nx = free.shape
+    if not (free[r0, c0] and free[r1, c1]):
+        return False
+    if r0 == r1 and c0 == c1:
+        return True
+    seen = np.zeros((ny, nx), dtype=np.bool_)
+    stack = np.empty(ny * nx, dtype=np.int64)
+    order = np.empty(8, dtype=np.int64)
+    score = np.empty(8)
+    seen[r0, c0] = True
+    stack[0] = r0 * nx + c0
+    top = 1
+    while top > 0:
+        top -= 1
+        r, c = divmod(stack[top], nx)
+        m = 0
+        for dr in range(-1, 2):
+            rr = r + dr
+            if rr < 0 or rr >= ny:
+                continue
+            for dc in range(-1, 2):
+                cc = c + dc
+                if cc < 0 or cc >= nx or seen[rr, cc] or not free[rr, cc]:
+                    continue
+                if rr == r1 and cc == c1:
+                    return True
+                seen[rr, cc] = True
+                # insertion sort by distance to the target, farthest first
+                d = float((rr - r1) * (rr - r1) + (cc - c1) * (cc - c1))
+                i = m
+                while i > 0 and score[i - 1] < d:
+                    score[i] = score[i - 1]
+                    order[i] = order[i - 1]
+                    i -= 1
+                score[i] = d
+                order[i] = rr * nx + cc
+                m += 1
+        for i in range(m):
+            stack[top] = order[i]
+            top += 1
+    return False
 
 
 @njit(cache=True)

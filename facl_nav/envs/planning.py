@@ -43,6 +43,7 @@ class OccupancyGrid:
             self.xs, self.ys, scenario.segments, points, starts, float(clearance)
         )
         self._labels: np.ndarray | None = None
+        self._free_cells: np.ndarray | None = None
 
     def cell(self, xy: tuple[float, float] | np.ndarray) -> tuple[int, int]:
         """(row, col) of the cell holding the point (clipped into the grid)."""
@@ -80,9 +81,26 @@ class OccupancyGrid:
         return 0 if cell is None else int(self.labels[cell])
 
     def connected(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
-        """Is there an 8-connected free path between the cells of points a and b?"""
-        ra = self.region(a)
-        return ra != 0 and ra == self.region(b)
+        """Is there an 8-connected free path between the cells of points a and b?
+
+        The cells are those of :meth:`nearest_free`; the answer is that of comparing their
+        :meth:`region` numbers, found by a flood fill that stops on reaching b's cell
+        (:func:`facl_nav.envs.geometry.grid_connected`) unless :attr:`labels` is known.
+        """
+        ca, cb = self.nearest_free(a), self.nearest_free(b)
+        if ca is None or cb is None:
+            return False
+        if self._labels is not None:
+            return bool(self._labels[ca] == self._labels[cb])
+        return bool(geometry.grid_connected(self.free, ca[0], ca[1], cb[0], cb[1]))
+
+    @property
+    def free_cells(self) -> np.ndarray:
+        """The flat indices (row * columns + column) of the free cells, in row-major order
+        (as ``np.nonzero(self.free)`` lists them); computed once."""
+        if self._free_cells is None:
+            self._free_cells = np.flatnonzero(self.free)
+        return self._free_cells
 
     def shortest_path_length(self, a: tuple[float, float], b: tuple[float, float]) -> float:
         """Length (m) of the shortest 8-connected free path from a to b (inf if none).

@@ -61,20 +61,29 @@ class Scenario:
     name: str = "custom"
 
     @cached_property
-    def segments(self) -> np.ndarray:
-        """Every wall and obstacle edge as an (M, 4) array of x0, y0, x1, y1 (m)."""
+    def _vertices(self) -> tuple[np.ndarray, np.ndarray]:
+        """The walls' 4 corners then every obstacle's vertices, stacked (N, 2) (m), and the
+        start index of each of these polygons, the walls first (+ the end)."""
         xmin, ymin, xmax, ymax = self.bounds
         box = np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]])
-        segs = [_polygon_edges(box)] + [_polygon_edges(p) for p in self.obstacles]
-        return np.ascontiguousarray(np.vstack(segs), dtype=np.float64)
+        points = np.ascontiguousarray(np.vstack((box, *self.obstacles)), dtype=np.float64)
+        starts = np.cumsum([0, 4, *(len(p) for p in self.obstacles)], dtype=np.int64)
+        return points, starts
+
+    @cached_property
+    def segments(self) -> np.ndarray:
+        """Every wall and obstacle edge as an (M, 4) array of x0, y0, x1, y1 (m): the walls
+        first, then each obstacle's edges, edge k of a polygon from its vertex k."""
+        points, starts = self._vertices
+        following = np.arange(1, len(points) + 1)
+        following[starts[1:] - 1] = starts[:-1]  # each polygon's last vertex joins its first
+        return np.ascontiguousarray(np.hstack((points, points[following])))
 
     def packed_polygons(self) -> tuple[np.ndarray, np.ndarray]:
-        """All obstacle vertices stacked, and the start index of each polygon (+ the end)."""
-        if not self.obstacles:
-            return np.zeros((0, 2)), np.zeros(1, dtype=np.int64)
-        points = np.vstack(self.obstacles).astype(np.float64)
-        starts = np.cumsum([0] + [len(p) for p in self.obstacles]).astype(np.int64)
-        return points, starts
+        """All obstacle vertices stacked (N, 2) (m), and the start index of each polygon
+        (+ the end)."""
+        points, starts = self._vertices
+        return points[4:], starts[1:] - 4
 
     def inside_obstacle(self, x: float, y: float) -> int | None:
         """Index of the obstacle that strictly contains the point, or None."""
@@ -120,7 +129,7 @@ class Scenario:
             _check_point(self, goal[0], goal[1], "goal", 0.0)
         _check_reachable(self, start, goal)
         scenario = Scenario(self.bounds, self.obstacles, start, goal, self.name)
-        for cached in ("segments", "grid", "start_grid"):
+        for cached in ("_vertices", "segments", "grid", "start_grid"):
             if cached in self.__dict__:
                 scenario.__dict__[cached] = self.__dict__[cached]
         return scenario
@@ -133,10 +142,6 @@ class Scenario:
             "start": None if self.start is None else list(self.start),
             "goal": None if self.goal is None else list(self.goal),
         }
-
-
-def _polygon_edges(poly: np.ndarray) -> np.ndarray:
-    return np.hstack([poly, np.concatenate([poly[1:], poly[:1]])])
 
 
 def _finite_vector(value: Any, length: int, what: str) -> tuple[float, ...]:
@@ -347,28 +352,70 @@ def get_scenario(spec: str | Mapping[str, Any] | Scenario) -> Scenario:
 # --- the random generator ----------------------------------------------------------------
 
 
-def _random_shape(rng: np.random.Generator, concave: bool) -> np.ndarray:
-    """A random obstacle centred on the origin: a box or triangle, or an L or a U."""
-    u = rng.random(4).tolist()
-    if concave:
-        if u[0] < 0.5:  # L
-            a, b, t = 1.0 + 1.2 * u[1], 1.0 + 1.2 * u[2], 0.2 + 0.2 * u[3]
-            pts = [[0, 0], [a, 0], [a, t], [t, t], [t, b], [0, b]]
-        else:  # U
-            depth, width, t = 1.0 + u[1], 0.9 + 0.9 * u[2], 0.2 + 0.1 * u[3]
-            pts = _u_shape(0.0, 0.0, depth, width, t)
-    elif u[0] < 0.6:
-        pts = _rect(0, 0, 0.3 + 1.1 * u[1], 0.3 + 1.1 * u[2])
+def _random_shape(
+    rng: np.random.Generator, concave_fraction: float
+) -> tuple[list[float], list[float], float]:
+    """A random obstacle centred on the origin: a box or triangle, or (with probability
+    ``concave_fraction``) an L or a U. Returns its vertices' x and y (m, Python floats)
+    and its reach: the largest distance (m) of a vertex from the origin.
+
+    The draws are one ``rng.random(5)`` (concave or not, then the four shape numbers) and,
+    for a triangle, one ``rng.uniform(-0.4, 0.4, size=3)``; the arithmetic is plain Python
+    floats, and the reach is ``abs(complex(x, y))``, which is the C library's ``hypot`` as
+    ``np.hypot`` is. The maps of every seed are the ones this generator has always drawn
+    (``tests/test_scenarios.py`` pins some; ``benchmarks/reset_hashes.py`` checks 2,400).
+    """
+    concave_draw, u0, u1, u2, u3 = rng.random(5).tolist()
+    if concave_draw < concave_fraction:
+        if u0 < 0.5:  # L
+            a, b, t = 1.0 + 1.2 * u1, 1.0 + 1.2 * u2, 0.2 + 0.2 * u3
+            xs, ys = [0, a, a, t, t, 0], [0, 0, t, t, b, b]
+        else:  # U, as _u_shape(0.0, 0.0, depth, width, t)
+            depth, width, t = 1.0 + u1, 0.9 + 0.9 * u2, 0.2 + 0.1 * u3
+            x1, y1 = 0.0 + depth, 0.0 + width + 2 * t
+            xs = [0.0, x1, x1, 0.0, 0.0, x1 - t, x1 - t, 0.0]
+            ys = [0.0, 0.0, y1, y1, y1 - t, y1 - t, 0.0 + t, 0.0 + t]
+    elif u0 < 0.6:  # a box, as _rect(0, 0, w, h)
+        w, h = 0.3 + 1.1 * u1, 0.3 + 1.1 * u2
+        xs, ys = [0, w, w, 0], [0, 0, h, h]
     else:
         # Vertices about 120 degrees apart (+-23 degrees): no sliver triangles.
-        r = 0.4 + 0.5 * u[1]
+        r = 0.4 + 0.5 * u1
         jitter = rng.uniform(-0.4, 0.4, size=3).tolist()
         angles = [2 * math.pi * k / 3 + jitter[k] for k in range(3)]
-        pts = [[r * math.cos(t), r * math.sin(t)] for t in angles]
-    mx = sum(p[0] for p in pts) / len(pts)
-    my = sum(p[1] for p in pts) / len(pts)
-    c, s = math.cos(2 * math.pi * u[3]), math.sin(2 * math.pi * u[3])
-    return np.array([[c * (x - mx) - s * (y - my), s * (x - mx) + c * (y - my)] for x, y in pts])
+        xs = [r * math.cos(t) for t in angles]
+        ys = [r * math.sin(t) for t in angles]
+    n = len(xs)
+    mx, my = sum(xs) / n, sum(ys) / n
+    c, s = math.cos(2 * math.pi * u3), math.sin(2 * math.pi * u3)
+    rx = [c * (x - mx) - s * (y - my) for x, y in zip(xs, ys)]
+    ry = [s * (x - mx) + c * (y - my) for x, y in zip(xs, ys)]
+    return rx, ry, max(map(abs, map(complex, rx, ry)))
+
+
+def _place_obstacles(
+    rng: np.random.Generator, size: float, n_obstacles: int, concave_fraction: float
+) -> tuple[np.ndarray, ...]:
+    """Up to ``n_obstacles`` random shapes (:func:`_random_shape`) at random centres in a
+    ``size`` m square map, none within 0.6 m (reach to reach) of another; at most
+    ``4 * n_obstacles`` shapes are drawn. Each centre is one ``rng.uniform`` call."""
+    polys: list[np.ndarray] = []
+    centres: list[tuple[float, float, float]] = []
+    for _k in range(n_obstacles * 4):
+        if len(polys) == n_obstacles:
+            break
+        xs, ys, reach = _random_shape(rng, concave_fraction)
+        c = rng.uniform(reach + 0.1, size - reach - 0.1, size=2)
+        cx, cy = c.tolist()
+        if any(abs(complex(cx - x, cy - y)) < reach + r + 0.6 for x, y, r in centres):
+            continue
+        polys.append(np.ascontiguousarray(np.array([xs, ys]).T) + c)
+        centres.append((cx, cy, reach))
+    return tuple(polys)
+
+
+#: Arguments of :func:`random_cluttered` already checked (plain ints and floats only).
+_CHECKED_ARGS: dict[tuple[tuple[type, Any], ...], tuple[Any, ...]] = {}
 
 
 def random_cluttered(
@@ -384,34 +431,34 @@ def random_cluttered(
     Obstacles are placed without overlapping one another; start and goal are drawn in free
     space at least ``min_start_goal`` metres apart, and the map is kept only if a path search
     on the map inflated by the robot radius connects them, so the goal is provably reachable.
+    The returned scenario carries the map's segments and that grid already computed.
     """
-    size, n_obstacles, concave_fraction, min_start_goal, max_tries = _generator_args(
-        size, n_obstacles, concave_fraction, min_start_goal, max_tries
-    ).values()
+    given = (size, n_obstacles, concave_fraction, min_start_goal, max_tries)
+    plain = all(type(v) in (int, float) for v in given)
+    key = tuple((type(v), v) for v in given) if plain else None
+    checked = _CHECKED_ARGS.get(key) if plain else None
+    if checked is None:
+        checked = tuple(_generator_args(*given).values())
+        if plain and len(_CHECKED_ARGS) < 64:
+            _CHECKED_ARGS[key] = checked
+    size, n_obstacles, concave_fraction, min_start_goal, max_tries = checked
     from facl_nav.envs.planning import OccupancyGrid
 
     bounds = (0.0, 0.0, float(size), float(size))
     for _ in range(max_tries):
-        polys: list[np.ndarray] = []
-        centres: list[tuple[float, float, float]] = []
-        for _k in range(n_obstacles * 4):
-            if len(polys) == n_obstacles:
-                break
-            shape = _random_shape(rng, rng.random() < concave_fraction)
-            reach = float(np.max(np.hypot(shape[:, 0], shape[:, 1])))
-            c = rng.uniform(reach + 0.1, size - reach - 0.1, size=2)
-            if any(np.hypot(c[0] - x, c[1] - y) < reach + r + 0.6 for x, y, r in centres):
-                continue
-            polys.append(shape + c)
-            centres.append((c[0], c[1], reach))
-        scenario = Scenario(bounds=bounds, obstacles=tuple(polys), name="random")
+        polys = _place_obstacles(rng, size, n_obstacles, concave_fraction)
+        scenario = Scenario(bounds=bounds, obstacles=polys, name="random")
         grid = OccupancyGrid(scenario)
         start_goal = sample_start_goal(scenario, rng, min_start_goal, grid=grid)
         if start_goal is None:
             continue
         start, goal = start_goal
         if grid.connected(start[:2], goal):
-            return Scenario(bounds, tuple(polys), start, goal, name="random")
+            found = Scenario(bounds, polys, start, goal, name="random")
+            for cached in ("_vertices", "segments"):
+                found.__dict__[cached] = scenario.__dict__[cached]
+            found.__dict__["grid"] = grid
+            return found
     raise RuntimeError(f"no reachable random map after {max_tries} tries; lower n_obstacles")
 
 
@@ -480,13 +527,34 @@ def sample_start_goal(
     grid: Any = None,
     tries: int = 200,
 ) -> tuple[tuple[float, float, float], tuple[float, float]] | None:
-    """Draw a start pose and a goal in free space, ``min_distance`` metres apart, or None."""
+    """Draw a start pose and a goal in free space, ``min_distance`` metres apart, or None.
+
+    Each try draws two free cells of ``grid`` (default: the grid inflated by
+    :data:`START_CLEARANCE`), the start anywhere in its cell, the goal at its cell's
+    centre; a start closer than :data:`START_CLEARANCE` to an edge is drawn again.
+    """
     from facl_nav.envs.planning import OccupancyGrid
 
     grid = grid if grid is not None else OccupancyGrid(scenario, clearance=START_CLEARANCE)
-    rows, cols = np.nonzero(grid.free)
-    if len(rows) < 2:
+    cells = grid.free_cells
+    if len(cells) < 2:
         return None
+    columns = grid.free.shape[1]
+    xs, ys = grid.xs.tolist(), grid.ys.tolist()
+    half = grid.resolution / 2
+    for _ in range(tries):
+        i, j = rng.integers(len(cells), size=2).tolist()
+        row, col = divmod(int(cells[i]), columns)
+        s = (xs[col] + rng.uniform(-half, half), ys[row] + rng.uniform(-half, half))
+        row, col = divmod(int(cells[j]), columns)
+        g = (xs[col], ys[row])
+        if abs(complex(s[0] - g[0], s[1] - g[1])) < min_distance:  # np.hypot's value
+            continue
+        if scenario.clearance(*s) <= START_CLEARANCE:
+            continue
+        return (s[0], s[1], float(rng.uniform(-np.pi, np.pi))), g
+    return None
+    rows, cols = np.divmod(cells, grid.free.shape[1])
     res = grid.resolution
     for _ in range(tries):
         i, j = rng.integers(len(rows), size=2)

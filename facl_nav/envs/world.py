@@ -6,11 +6,26 @@ commanded forward speed along its heading (less any part pointing into a current
 and its angular velocity to the commanded turn rate; the contact solver keeps it out of
 walls. Sonars are cast from their mounts on the
 map's own segment array (:mod:`facl_nav.envs.geometry`), a cone of rays per transducer.
+
+Building a pymunk space costs more than drawing a random map (about 0.3 ms for the 36
+edges of one), so a world takes its space from a pool of spaces whose worlds are gone
+(:func:`_claim`), moves their static segments onto its own map and reindexes them (about
+0.03 ms). The robot is a new body whenever the old one was touching something, so no
+contact outlives its world. A reindexed space finds the same
+contacts as a new one but in another order, and pymunk resolves two contacts at once
+differently in another order; so before the robot comes within one step's travel (plus
+:data:`CONTACT_MARGIN`) of a wall, the index is rebuilt as a new space builds it. A world
+in a recycled space moves exactly as one in a new space, contacts included
+(``tests/test_world.py`` checks it step by step).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import sys
+import threading
+import weakref
 from typing import Any
 
 import numpy as np
@@ -34,6 +49,144 @@ from facl_nav.envs.tasks import Reading
 CONTACT_TOLERANCE = 0.005
 #: Physics substeps per control period.
 SUBSTEPS = 1
+#: Most pymunk spaces kept for reuse by later worlds (two per env in steady state).
+POOL_SIZE = 32
+#: A robot closer than its step's travel plus this (m) to a wall may touch it in the step.
+CONTACT_MARGIN = 0.05
+
+
+@functools.lru_cache(maxsize=8)
+def _ray_offsets(n: int) -> np.ndarray:
+    """Directions (rad) of ``n`` rays spread evenly across a sonar beam, relative to its
+    axis (read-only; one array per ``n``)."""
+    half = SONAR_BEAM_WIDTH / 2
+    offsets = np.linspace(-half, half, n) if n > 1 else np.zeros(1)
+    offsets.setflags(write=False)
+    return offsets
+
+
+def _place(body: pymunk.Body, x: float, y: float, theta: float) -> None:
+    """Put ``body`` at rest at (x, y) (m) with heading theta (rad)."""
+    body.position = (x, y)
+    body.angle = theta
+    body.velocity = (0.0, 0.0)
+    body.angular_velocity = 0.0
+
+
+def _robot() -> tuple[pymunk.Body, pymunk.Circle]:
+    """A new P2-DX body at rest at the origin, and its frictionless, inelastic circle."""
+    body = pymunk.Body(MASS, pymunk.moment_for_circle(MASS, 0.0, RADIUS))
+    shape = pymunk.Circle(body, RADIUS)
+    shape.friction = 0.0
+    shape.elasticity = 0.0
+    return body, shape
+
+
+class _Sim:
+    """The pymunk objects of one world: a space, the map's segments on its static body
+    (``walls``, in the order of the map's segment array), segments kept out of the space
+    for a larger map (``spare``), and the robot (``body``, ``shape``).
+
+    ``in_order`` says whether pymunk's index of the walls is the one a new space would
+    build (the walls added one by one, in order, to an empty index). Moving the walls of a
+    used space onto another map and reindexing them (:meth:`load`, about 30 us against
+    300 us for a new space) leaves an index that finds the same contacts in another
+    order; pymunk resolves two simultaneous contacts differently in another order, so
+    :meth:`put_in_order` rebuilds the index before the robot can touch anything.
+    """
+
+    def __init__(self) -> None:
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        space.collision_slop = 0.001
+        self.space = space
+        self.walls: list[pymunk.Segment] = []
+        self.spare: list[pymunk.Segment] = []
+        self.in_order = True
+        self.body, self.shape = _robot()
+        space.add(self.body, self.shape)
+        self.owner: weakref.ref | None = None
+        del space
+        #: sys.getrefcount(self.space) when only this object holds the space.
+        self.idle_refs = sys.getrefcount(self.space) if hasattr(sys, "getrefcount") else -1
+
+    def idle(self) -> bool:
+        """Is the world that used this space gone, and nothing else holding the space?"""
+        return (self.owner is None or self.owner() is None) and (
+            sys.getrefcount(self.space) == self.idle_refs
+        )
+
+    def release_contacts(self) -> None:
+        """Give the space a new robot if the old one touched something in its last step:
+        pymunk would otherwise keep that contact, and the push out of it (its bias
+        velocity), for the robot's next step."""
+        touching: list[Any] = []
+        self.body.each_arbiter(touching.append)
+        if touching:
+            self.space.remove(self.body, self.shape)
+            self.body, self.shape = _robot()
+            self.space.add(self.body, self.shape)
+
+    def load(self, segments: np.ndarray) -> None:
+        """Put the map's segments (M, 4) (m) into the space, and the robot at rest at the
+        origin with no contact (:meth:`release_contacts`).
+
+        Friction and elasticity combine as products: the robot's zeros make every contact
+        frictionless and inelastic, so the walls keep pymunk's defaults.
+        """
+        self.release_contacts()
+        space, walls = self.space, self.walls
+        rows = segments.tolist()
+        if len(walls) > len(rows):
+            extra = walls[len(rows) :]
+            del walls[len(rows) :]
+            space.remove(*extra)
+            self.spare.extend(extra)
+        if walls:
+            for wall, (x0, y0, x1, y1) in zip(walls, rows):
+                wall.unsafe_set_endpoints((x0, y0), (x1, y1))
+            space.reindex_static()
+            self.in_order = False
+        added = []
+        for x0, y0, x1, y1 in rows[len(walls) :]:
+            if self.spare:
+                wall = self.spare.pop()
+                wall.unsafe_set_endpoints((x0, y0), (x1, y1))
+            else:
+                wall = pymunk.Segment(space.static_body, (x0, y0), (x1, y1), 0.0)
+            added.append(wall)
+        space.add(*added)
+        walls.extend(added)
+        _place(self.body, 0.0, 0.0, 0.0)
+        space.reindex_shapes_for_body(self.body)
+
+    def put_in_order(self) -> None:
+        """Rebuild the index of the walls as a new space builds it (see the class)."""
+        self.space.remove(*self.walls)
+        self.space.add(*self.walls)
+        self.in_order = True
+
+
+_POOL: list[_Sim] = []
+_POOL_LOCK = threading.Lock()
+
+
+def _claim(owner: World) -> _Sim:
+    """An idle pooled :class:`_Sim` (or a new one, pooled while there is room), now
+    belonging to ``owner``."""
+    with _POOL_LOCK:
+        sim = None
+        if hasattr(sys, "getrefcount"):
+            for candidate in _POOL:
+                if candidate.idle():
+                    sim = candidate
+                    break
+        if sim is None:
+            sim = _Sim()
+            if len(_POOL) < POOL_SIZE and sim.idle_refs >= 0:
+                _POOL.append(sim)
+        sim.owner = weakref.ref(owner)
+        return sim
 
 
 class World:
@@ -58,9 +211,7 @@ class World:
         self.segments = scenario.segments
         self.sonar_noise_std = options["sonar_noise_std"]
         self.sonar_dropout = options["sonar_dropout"]
-        n = options["rays_per_beam"]
-        half = SONAR_BEAM_WIDTH / 2
-        self.ray_offsets = np.linspace(-half, half, n) if n > 1 else np.zeros(1)
+        self.ray_offsets = _ray_offsets(options["rays_per_beam"])
         self._build_space()
 
     @staticmethod
@@ -80,26 +231,20 @@ class World:
         }
 
     def _build_space(self) -> None:
-        space = pymunk.Space()
-        space.gravity = (0.0, 0.0)
-        space.collision_slop = 0.001
-        # Friction and elasticity combine as products: the robot's zeros make every contact
-        # frictionless and inelastic, so the walls keep pymunk's defaults.
-        static = space.static_body
-        space.add(*(pymunk.Segment(static, (s[0], s[1]), (s[2], s[3]), 0.0)
-                    for s in self.segments.tolist()))  # fmt: skip
-        body = pymunk.Body(MASS, pymunk.moment_for_circle(MASS, 0.0, RADIUS))
-        shape = pymunk.Circle(body, RADIUS)
-        shape.friction = 0.0
-        shape.elasticity = 0.0
-        space.add(body, shape)
-        self.space, self.body = space, body
+        """Take a pymunk space (:func:`_claim`) and put this world's map and a new robot
+        into it."""
+        sim = _claim(self)
+        sim.load(self.segments)
+        self._sim = sim
+        self.space, self.body = sim.space, sim.body
         self._normals: list[tuple[float, float]] = []
+        #: The last distance (m) from the robot's centre to the map, and where: (x, y, d).
+        self._gap: tuple[float, float, float] | None = None
 
     # pymunk objects are rebuilt on unpickling; the body's full state is carried over.
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        del state["space"], state["body"]
+        del state["space"], state["body"], state["_sim"]
         b = self.body
         state["_body_state"] = (tuple(b.position), b.angle, tuple(b.velocity), b.angular_velocity)
         return state
@@ -115,10 +260,7 @@ class World:
 
     def set_pose(self, x: float, y: float, theta: float) -> None:
         """Place the robot at rest at (x, y) (m) with heading theta (rad)."""
-        self.body.position = (float(x), float(y))
-        self.body.angle = float(theta)
-        self.body.velocity = (0.0, 0.0)
-        self.body.angular_velocity = 0.0
+        _place(self.body, float(x), float(y), float(theta))
         self.space.reindex_shapes_for_body(self.body)
 
     @property
@@ -139,6 +281,9 @@ class World:
         body = self.body
         h = dt / SUBSTEPS
         for _ in range(SUBSTEPS):
+            if not self._sim.in_order:
+                if self._known_distance() - RADIUS <= abs(v) * h + CONTACT_MARGIN:
+                    self._sim.put_in_order()
             a = body.angle
             vx, vy = v * math.cos(a), v * math.sin(a)
             self._normals.clear()
@@ -158,10 +303,23 @@ class World:
             n = -n
         self._normals.append((n.x, n.y))
 
+    def _distance(self) -> float:
+        """Distance (m) from the robot's centre to the nearest wall or obstacle edge."""
+        x, y = self.body.position
+        gap = float(geometry.point_segments_distance(x, y, self.segments))
+        self._gap = (x, y, gap)
+        return gap
+
+    def _known_distance(self) -> float:
+        """:meth:`_distance`, reusing the last one computed at this position."""
+        x, y = self.body.position
+        if self._gap is not None and self._gap[0] == x and self._gap[1] == y:
+            return self._gap[2]
+        return self._distance()
+
     def clearance(self) -> float:
         """Gap (m) between the robot's circle and the nearest wall or obstacle edge."""
-        x, y = self.body.position
-        return float(geometry.point_segments_distance(x, y, self.segments)) - RADIUS
+        return self._distance() - RADIUS
 
     def in_collision(self) -> bool:
         """Is the robot touching a wall or an obstacle?"""
@@ -206,6 +364,7 @@ class World:
             x, y, a, SONAR_MOUNTS, self.ray_offsets, self.segments,
             SONAR_MIN_RANGE, SONAR_MAX_RANGE,
         )  # fmt: skip
+        self._gap = (x, y, gap)
         if self.sonar_noise_std > 0 or self.sonar_dropout > 0:
             ranges = self._corrupt(ranges, rng)
         pose = np.array([x, y, math.atan2(math.sin(a), math.cos(a))])
