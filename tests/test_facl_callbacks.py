@@ -227,3 +227,19 @@ print(agent.num_timesteps)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "200"
     assert (tmp_path / "rl_model_200_steps.zip.npz").exists()
+
+
+def test_the_model_has_sb3s_attributes(tmp_path) -> None:
+    agent = FACL(GOAL, seed=0, verbose=1)  # an env id, as SB3 takes one
+    env = gym.make(GOAL)
+    assert agent.env.spec.id == GOAL and agent.verbose == 1 and agent.n_envs == 1
+    assert agent.observation_space == env.observation_space
+    assert agent.action_space == env.action_space
+    assert agent.get_vec_normalize_env() is None
+    loaded = FACL.load(agent.save(tmp_path / "m"), verbose=2, tensorboard_log=str(tmp_path))
+    assert loaded.get_env() is None and loaded.verbose == 2
+    assert loaded.tensorboard_log == str(tmp_path)
+    assert loaded.observation_space == env.observation_space
+    assert FACL.load(tmp_path / "m", device="cpu").num_timesteps == 0  # SB3's keyword
+    with pytest.raises(TypeError, match="fast, verbose, tensorboard_log, device"):
+        FACL.load(tmp_path / "m", policy_kwargs={})

@@ -596,8 +596,9 @@ def observation_batch(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
     return batch, single
 
 
-#: The keywords :meth:`FACL.load` accepts.
-_LOAD_KEYWORDS = ("fast", "verbose", "tensorboard_log")
+#: The keywords :meth:`FACL.load` accepts (``device`` only for SB3's signature: FACL runs on
+#: the CPU whatever it says).
+_LOAD_KEYWORDS = ("fast", "verbose", "tensorboard_log", "device")
 
 
 class FACLFileError(ValueError):
@@ -609,8 +610,9 @@ class FACL:
 
     Args:
         env: a facl-nav env (``gym.make("facl_nav/...-v0", action_type="continuous")``,
-            wrappers allowed): its ``unwrapped.task`` chooses the fuzzy system, the action
-            set and the parameter preset. May be None only through :meth:`load`.
+            wrappers allowed) or its id (then made with ``gym.make``, as SB3 does): its
+            ``unwrapped.task`` chooses the fuzzy system, the action set and the parameter
+            preset. May be None only through :meth:`load`.
         seed: seeds the agent's Generator (exploration) and the env's first reset.
         fis: a :class:`~facl_nav.agents.fis.GridFIS` to use instead of the behaviour's, or a
             dict of peak overrides for :func:`~facl_nav.agents.fis.make_fis`.
@@ -639,7 +641,7 @@ class FACL:
 
     def __init__(
         self,
-        env: gym.Env | None,
+        env: gym.Env | str | None,
         seed: int | None = None,
         fis: GridFIS | dict[str, Any] | None = None,
         fast: bool = True,
@@ -649,6 +651,8 @@ class FACL:
         stats_window_size: int = 100,
         **params: Any,
     ) -> None:
+        if isinstance(env, str):  # an env id, as SB3 takes one
+            env = gym.make(env)
         spec = _env_spec(env)
         self._setup(spec, seed, fis, fast, params)
         self._setup_logging(verbose, tensorboard_log, stats_window_size)
@@ -727,6 +731,7 @@ class FACL:
         self._td_abs_sum = 0.0
         self._td_count = 0
         self._vec_env: Any = None
+        self._spaces: tuple[gym.spaces.Box, gym.spaces.Box] | None = None
 
     @property
     def n_rules(self) -> int:
@@ -737,6 +742,26 @@ class FACL:
     def n_actions(self) -> int:
         """Number of discrete actions J per rule."""
         return len(self.actions)
+
+    @property
+    def observation_space(self) -> gym.spaces.Box:
+        """The observation space of the model's task (SB3's attribute; with or without an
+        env: it is the space of :attr:`task_config`'s task)."""
+        return self._task_spaces()[0]
+
+    @property
+    def action_space(self) -> gym.spaces.Box:
+        """The action space of the model's task: the continuous Box the global action (4)
+        is sent in (SB3's attribute)."""
+        return self._task_spaces()[1]
+
+    def _task_spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+        if self._spaces is None:
+            from facl_nav.envs.tasks import make_task
+
+            task = make_task(self.task_config)
+            self._spaces = (task.observation_space, task.action_space)
+        return self._spaces
 
     @property
     def n_envs(self) -> int:
@@ -1116,7 +1141,8 @@ class FACL:
         """Load a model saved by :meth:`save`, with its :attr:`task_config`. ``env``
         (optional, either body) must have the same task config (behaviour, version,
         observation layout, reward options). ``kwargs`` may be ``fast``, ``verbose`` and
-        ``tensorboard_log`` (as in the constructor; not saved with the model). ``path``
+        ``tensorboard_log`` (as in the constructor; not saved with the model) and
+        ``device`` (SB3's; ignored: FACL runs on the CPU). ``path``
         may also be given without its ``.npz`` (as SB3's callbacks name their files).
 
         A format-1 file (saved before the header carried the task's settings) is read as
