@@ -969,27 +969,27 @@ class FACL:
             from tqdm.auto import tqdm
 
             bar = tqdm(total=total, unit="step", desc=f"FACL {self.env_id or self.task_name}")
-        seed = None if self._env_seeded else self.seed
-        obs, info = env.reset(seed=seed)
-        self._env_seeded = True
-        action = self.begin(obs)
-        end_at = self.num_timesteps + total
-        if hooks is not None:
-            hooks.init_callback(self)
-            hooks.on_training_start(
-                {
-                    "self": self, "total_timesteps": end_at, "callback": hooks,
-                    "log_interval": log_interval, "tb_log_name": tb_log_name,
-                    "reset_num_timesteps": reset_num_timesteps, "progress_bar": progress_bar,
-                },
-                globals(),
-            )  # fmt: skip
-            hooks.on_rollout_start()
-        scal = self.arrays.scal
-        ep_return, ep_len = 0.0, 0
-        shown = 0
-        in_rollout = True
         try:
+            seed = None if self._env_seeded else self.seed
+            obs, info = env.reset(seed=seed)
+            self._env_seeded = True
+            action = self.begin(obs)
+            end_at = self.num_timesteps + total
+            if hooks is not None:
+                hooks.init_callback(self)
+                hooks.on_training_start(
+                    {
+                        "self": self, "total_timesteps": end_at, "callback": hooks,
+                        "log_interval": log_interval, "tb_log_name": tb_log_name,
+                        "reset_num_timesteps": reset_num_timesteps, "progress_bar": progress_bar,
+                    },
+                    globals(),
+                )  # fmt: skip
+                hooks.on_rollout_start()
+            scal = self.arrays.scal
+            ep_return, ep_len = 0.0, 0
+            shown = 0
+            in_rollout = True
             for t in range(total):
                 executed = action
                 obs, reward, terminated, truncated, info = env.step(action)
