@@ -118,8 +118,11 @@ class StepResult:
 
 def wrap_angle(a: float) -> float:
     """The angle ``a`` (rad) wrapped to (-pi, pi]: the package's one angle wrapper (the
-    goal bearing, its rate, the P2OS heading and odometry)."""
-    w = (a + math.pi) % (2 * math.pi) - math.pi
+    simulated pose, the goal bearing and its rate, the P2OS heading and odometry).
+
+    ``atan2(sin a, cos a)``: within an ulp or so of the exact value at any magnitude (the
+    simulated body's angle is not wrapped and grows with every turn), -pi mapped to pi."""
+    w = math.atan2(math.sin(a), math.cos(a))
     return math.pi if w == -math.pi else w
 
 

@@ -43,7 +43,7 @@ from facl_nav.envs.pioneer import (
     SONAR_RAYS_PER_BEAM,
 )
 from facl_nav.envs.scenarios import Scenario
-from facl_nav.envs.tasks import Reading
+from facl_nav.envs.tasks import Reading, wrap_angle
 
 #: A robot closer than this to a wall (m, beyond its radius) is touching it: a collision.
 CONTACT_TOLERANCE = 0.005
@@ -269,7 +269,7 @@ class World:
         b = self.body
         x, y = b.position
         a = b.angle
-        return np.array([x, y, math.atan2(math.sin(a), math.cos(a))])
+        return np.array([x, y, wrap_angle(a)])
 
     def step(self, v: float, w: float, dt: float) -> None:
         """Drive at forward speed v (m/s) and turn rate w (rad/s, + CCW) for dt seconds.
@@ -367,5 +367,5 @@ class World:
         self._gap = (x, y, gap)
         if self.sonar_noise_std > 0 or self.sonar_dropout > 0:
             ranges = self._corrupt(ranges, rng)
-        pose = np.array([x, y, math.atan2(math.sin(a), math.cos(a))])
+        pose = np.array([x, y, wrap_angle(a)])
         return Reading(ranges, pose, gap - RADIUS <= CONTACT_TOLERANCE)
