@@ -57,7 +57,7 @@ def test_bad_inputs_give_clear_errors(tmp_path) -> None:
               str(tmp_path / "x"), "--params", '{"nope": 1}', "--no-progress"])  # fmt: skip
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a model")
-    with pytest.raises(SystemExit, match="not a readable FACL model"):
+    with pytest.raises(SystemExit, match="not a (readable )?FACL model"):
         main(["eval", "--model", str(junk)])
     model = FACL(__import__("gymnasium").make("facl_nav/GoalSeeking-v0")).save(tmp_path / "g")
     with pytest.raises(SystemExit, match="goal_seeking"):

@@ -54,6 +54,17 @@ def json_object_arg(text: str) -> dict[str, Any]:
     return value
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
 def _env_kwargs(args: argparse.Namespace, action_type: str = "continuous") -> dict[str, Any]:
     """gym.make kwargs from ``--env-kwargs`` and ``--scenario``; ``action_type`` unless set."""
     kwargs = dict(args.env_kwargs or {})
@@ -72,58 +83,143 @@ def _make_env(env_id: str, kwargs: dict[str, Any]) -> gym.Env:
         raise SystemExit(f"facl-nav: cannot make env {env_id!r}: {exc}") from None
 
 
+#: What ``facl-nav train --help`` says before the options (plain text).
+TRAIN_DESCRIPTION = """\
+Train an agent on one env and write into --out:
+  model.npz           the FACL agent (FACL.load reads it), or model.zip for an SB3 agent
+  monitor.csv         one row per training episode, in SB3's Monitor format
+  learning_curve.png  return, success and collision rates against env steps
+  trajectories.png    paths during training (top) and of the greedy policy on held-out
+                      episodes after it (bottom), as in the paper's figures 4, 7, 9, 10
+  memberships.png     the fuzzy partitions of the inputs (FACL only)
+  summary.json        the command, parameters, timing, the task's settings and the
+                      after-training evaluation
+
+--agent ppo|dqn|a2c|sac trains a Stable-Baselines3 model with the project's table of
+hyperparameters and action variant; it needs the 'baselines' extra
+(pip install 'facl-nav[baselines]')."""
+
+#: What ``facl-nav eval --help`` says before the options (plain text).
+EVAL_DESCRIPTION = """\
+Run a saved model (model.npz for FACL, model.zip for SB3, which needs the 'baselines'
+extra) or the hand-written rule (--agent rule --env ID) for K episodes, the k-th from
+env.reset(seed=SEED + k), and print the success, collision and timeout rates and the mean
+time to goal. A FACL model runs on its own env id with the task settings it learned
+unless --env names another id, whose task must then be the same."""
+
+#: Exit codes of ``facl-nav train`` and ``facl-nav eval`` (their ``--help`` epilogs).
+EXIT_CODES: dict[str, dict[int, str]] = {
+    "train": {
+        0: "trained; the files are written",
+        1: "the run could not be done (an env or parameter the agent refuses, ...);"
+        " the message says why",
+        2: "bad arguments, or a missing extra (the message names it)",
+    },
+    "eval": {
+        0: "evaluated (whatever the success rate)",
+        1: "the model or env cannot be used (not a model file, another task, ...);"
+        " the message says why",
+        2: "bad arguments, or a missing extra (the message names it)",
+    },
+}
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``train`` and ``eval`` to the ``facl-nav`` command line."""
     train = subparsers.add_parser(
-        "train", help="train an agent, write the model, logs and plots",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-    )  # fmt: skip
-    train.add_argument("--env", default="facl_nav/FusedNavigation-v0", help="env id")
-    train.add_argument("--agent", default="facl", choices=AGENTS, help="the learner")
-    train.add_argument("--steps", type=int, default=60_000, help="env steps to learn from")
+        "train",
+        help="train an agent, write the model, logs and plots",
+        description=TRAIN_DESCRIPTION,
+    )
+    train.add_argument("--env", default="facl_nav/FusedNavigation-v0", help="env id to train on")
+    train.add_argument(
+        "--agent",
+        default="facl",
+        choices=AGENTS,
+        help="the learner: facl, or an SB3 algorithm (the 'baselines' extra)",
+    )
+    train.add_argument(
+        "--steps",
+        type=positive_int,
+        default=60_000,
+        help="env steps to learn from (a quick run; make train uses 300000, the README's"
+        " budget for the fused task)",
+    )
     train.add_argument("--seed", type=int, default=0, help="seed of the agent and the env")
     train.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder")
-    train.add_argument("--scenario", default=None, help="scenario name or 'random'")
-    train.add_argument("--env-kwargs", type=json_object_arg, default=None, help="JSON for gym.make")
+    train.add_argument(
+        "--scenario",
+        default=None,
+        help="scenario name or 'random' (default: the env's own: random maps for avoidance"
+        " and fusion, the open field with random starts and goals for goal seeking)",
+    )
+    train.add_argument(
+        "--env-kwargs",
+        type=json_object_arg,
+        default=None,
+        help="JSON object of gym.make keyword arguments, e.g. '{\"sonar_noise_std\": 0.02}'",
+    )
     train.add_argument(
         "--params",
         type=json_object_arg,
         default=None,
-        help="JSON of parameter overrides (FACL parameters, or SB3 constructor kwargs)",
+        help="JSON object of parameter overrides (FACL parameters, or SB3 constructor"
+        " kwargs); default: the preset of the env id",
     )
     train.add_argument(
-        "--eval-episodes", type=int, default=20, help="greedy episodes after training"
+        "--eval-episodes",
+        type=int,
+        default=20,
+        help="greedy episodes on held-out seeds (100000, 100001, ...) after training",
     )
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    train.set_defaults(func=train_command)
+    train.set_defaults(func=train_command, _parser=train)
 
     ev = subparsers.add_parser(
-        "eval", help="evaluate a saved model (or the hand-written rule) for K episodes"
+        "eval",
+        help="evaluate a saved model (or the hand-written rule) for K episodes",
+        description=EVAL_DESCRIPTION,
     )
     ev.add_argument(
-        "--model", type=Path, default=None,
-        help="a model.npz (FACL) or model.zip (SB3) from train; not with --agent rule",
-    )  # fmt: skip
+        "--model",
+        type=Path,
+        default=None,
+        help="a model.npz (FACL) or model.zip (SB3) written by train; not with --agent rule",
+    )
     ev.add_argument(
-        "--agent", choices=("model", "rule"), default="model",
-        help="'model' (default): the --model file; 'rule': the hand-written reactive rule"
+        "--agent",
+        choices=("model", "rule"),
+        default="model",
+        help="'model': the --model file; 'rule': the hand-written reactive rule"
         " (facl_nav.agents.rule), which needs --env",
-    )  # fmt: skip
-    ev.add_argument("--env", default=None, help="env id (default: the model's)")
-    ev.add_argument("--episodes", type=int, default=100, help="number of episodes K")
-    ev.add_argument("--seed", type=int, default=EVAL_SEED_BASE, help="seed of episode 0")
-    ev.add_argument("--scenario", default=None, help="scenario name or 'random'")
-    ev.add_argument("--env-kwargs", type=json_object_arg, default=None, help="JSON for gym.make")
-    ev.add_argument("--stochastic", action="store_true", help="keep exploration on")
-    ev.add_argument("--json", type=Path, default=None, help="also write the metrics here")
-    ev.set_defaults(func=eval_command)
+    )
+    ev.add_argument("--env", default=None, help="env id (default: the model's own)")
+    ev.add_argument("--episodes", type=positive_int, default=100, help="number of episodes K")
+    ev.add_argument(
+        "--seed", type=int, default=EVAL_SEED_BASE, help="seed of episode 0 (episode k: SEED + k)"
+    )
+    ev.add_argument(
+        "--scenario", default=None, help="scenario name or 'random' (default: the env's own)"
+    )
+    ev.add_argument(
+        "--env-kwargs",
+        type=json_object_arg,
+        default=None,
+        help="JSON object of gym.make keyword arguments (task options must agree with the model's)",
+    )
+    ev.add_argument(
+        "--stochastic", action="store_true", help="keep exploration on (default: greedy)"
+    )
+    ev.add_argument(
+        "--json", type=Path, default=None, help="also write the metrics to this JSON file"
+    )
+    ev.set_defaults(func=eval_command, _parser=ev)
 
 
 def evaluate_agent(
     agent: Any, env: gym.Env, seeds: list[int], deterministic: bool = True
 ) -> tuple[dict[str, Any], list[Any]]:
     """Run one episode per seed; returns (summary metrics, [(EpisodeResult, Path2D)])."""
-    from facl_nav.agents.plots import Path2D
     from facl_nav.bench.metrics import is_goal_directed, run_episode, summarize
 
     env_id = getattr(env.spec, "id", None)
@@ -135,10 +231,23 @@ def evaluate_agent(
     runs = []
     for seed in seeds:
         result = run_episode(env, policy, seed, goal_directed)
-        xy = np.asarray(env.unwrapped.path, dtype=float)
-        label = f"seed {seed}: {result.outcome}"
-        runs.append((result, Path2D(xy, env.unwrapped.scenario, result.outcome, label)))
+        runs.append((result, _episode_path(env, result.outcome, f"seed {seed}: {result.outcome}")))
     return summarize([r for r, _ in runs], goal_directed), runs
+
+
+def _episode_path(env: gym.Env, outcome: str, label: str) -> Any:
+    """The episode ``env`` just ran, as a :class:`facl_nav.agents.plots.Path2D`: its poses
+    (m, rad), its map, its goal (None for a task without one, whose "success" is the time
+    limit without a collision: outcome "no collision") and success radius (m)."""
+    from facl_nav.agents.plots import Path2D
+
+    u = env.unwrapped
+    poses = np.asarray(u.poses, dtype=float).reshape(-1, 3)
+    goal = None if u.goal is None or not u.task.uses_goal else tuple(u.goal)
+    if goal is None and outcome == "success":  # avoidance: the time limit without contact
+        outcome, label = "no collision", label.replace("success", "no collision")
+    radius = float(getattr(u.task, "goal_radius", 0.3))
+    return Path2D(poses[:, :2], u.scenario, outcome, label, poses[:, 2], goal, radius)
 
 
 def _print_metrics(title: str, metrics: dict[str, Any]) -> None:
@@ -169,9 +278,9 @@ def _path_monitor(env: gym.Env, path: Path) -> Any:
                     "success" if terminated and info.get("is_success")
                     else "collision" if info.get("collision") else "timeout"
                 )  # fmt: skip
-                self.paths.append(Path2D(
-                    np.asarray(self.unwrapped.path, float), self.unwrapped.scenario, outcome,
-                    f"episode {len(self.paths) + 1} ({outcome})"))  # fmt: skip
+                self.paths.append(
+                    _episode_path(self, outcome, f"episode {len(self.paths) + 1} ({outcome})")
+                )
             return obs, reward, terminated, truncated, info
 
     return PathMonitor(env, path)
@@ -232,11 +341,12 @@ def train_command(args: argparse.Namespace) -> int:
     from facl_nav.agents.facl import FACL
     from facl_nav.agents.fis import plot_partitions
 
-    if args.steps < 1:
-        raise SystemExit("facl-nav train: --steps must be >= 1")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     if args.agent != "facl":
+        from facl_nav.cli import require_extra
+
+        require_extra("stable_baselines3", "train", f"--agent {args.agent}")
         from facl_nav.agents.baselines import action_type
 
         return train_sb3(
@@ -387,9 +497,9 @@ def _eval_rule(args: argparse.Namespace) -> int:
     from facl_nav.agents.rule import ReactiveRule
 
     if args.model is not None:
-        raise SystemExit("facl-nav eval: --agent rule takes no --model (the rule learns nothing)")
+        args._parser.error("--agent rule takes no --model (the rule learns nothing)")
     if args.env is None:
-        raise SystemExit("facl-nav eval: --agent rule needs --env ID")
+        args._parser.error("--agent rule needs --env ID")
     env = _make_env(args.env, _env_kwargs(args))
     args.model = Path("rule")
     return _evaluate_and_report(args, ReactiveRule(env), env, args.env)
@@ -400,13 +510,14 @@ def eval_command(args: argparse.Namespace) -> int:
     from facl_nav.agents.facl import FACL, FACLFileError
     from facl_nav.envs.task_config import TaskConfigError
 
-    if args.episodes < 1:
-        raise SystemExit("facl-nav eval: --episodes must be >= 1")
     if args.agent == "rule":
         return _eval_rule(args)
     if args.model is None:
-        raise SystemExit("facl-nav eval: pass --model DIR/model.npz|model.zip, or --agent rule")
+        args._parser.error("pass --model DIR/model.npz|model.zip, or --agent rule --env ID")
     if args.model.suffix == ".zip":
+        from facl_nav.cli import require_extra
+
+        require_extra("stable_baselines3", "eval", f"the SB3 model {args.model}")
         return _eval_sb3(args)
     try:
         agent = FACL.load(args.model)

@@ -1,6 +1,11 @@
 """Figures of a training run: the learning curve and the robot's paths (paper figs 4, 7, 9, 10).
 
 Everything is drawn with matplotlib's Agg backend into files; nothing opens a window.
+Each figure explains itself: the trajectory figure has one legend for the start, the
+heading, the goal and the three ways an episode ends, and every figure is laid out by
+matplotlib's layout engine (titles, labels and legends never overlap or leave the
+figure, whatever the number of panels). :func:`trajectories_figure` and
+:func:`learning_curve_figure` return the figure; the ``plot_*`` functions save it.
 """
 
 from __future__ import annotations
@@ -14,15 +19,53 @@ import numpy as np
 
 from facl_nav.envs.pioneer import RADIUS
 
+#: Goal radius (m) drawn when a path does not say its own.
+GOAL_RADIUS = 0.3
+#: Length (m) of the heading arrows at a path's start and end.
+HEADING_LENGTH = 0.6
+#: How an episode's end is marked: outcome -> (marker, colour, legend text).
+OUTCOME_MARKS: dict[str, tuple[str, str, str]] = {
+    "success": ("*", "tab:green", "end: goal reached"),
+    "collision": ("X", "tab:red", "end: collision"),
+    "timeout": ("s", "tab:purple", "end: time limit"),
+    "no collision": ("o", "tab:green", "end: time limit, no collision"),
+}
+#: Width (in) of one map panel.
+PANEL_SIZE = 4.3
+
+
+def _PATH_COLOURS(t: float) -> Any:  # noqa: N802  (a colormap, called like one)
+    """The colour (viridis) of the path at fraction ``t`` of a panel's order."""
+    import matplotlib
+
+    return matplotlib.colormaps["viridis"](0.15 + 0.7 * t)
+
 
 @dataclass
 class Path2D:
-    """One episode's path on its map: ``xy`` (T, 2) metres, and how it ended."""
+    """One episode's path on its map: ``xy`` (T, 2) metres, and how it ended.
+
+    ``theta`` (T,) is the heading (rad, counter-clockwise from +x) at each point, if known:
+    it draws heading arrows at the start and the end. ``goal`` (x m, y m) is the episode's
+    goal, None for a task without one (obstacle avoidance), or by default the scenario's;
+    ``goal_radius`` (m) is the success radius drawn around it.
+    """
 
     xy: np.ndarray
     scenario: Any
     outcome: str = ""
     label: str = ""
+    theta: np.ndarray | None = None
+    goal: Any = "scenario"
+    goal_radius: float = GOAL_RADIUS
+
+    def goal_xy(self) -> tuple[float, float] | None:
+        """The goal drawn for this path (see the class), or None."""
+        if isinstance(self.goal, str) and self.goal == "scenario":
+            goal = getattr(self.scenario, "goal", None)
+        else:
+            goal = self.goal
+        return None if goal is None else (float(goal[0]), float(goal[1]))
 
 
 @dataclass
@@ -53,7 +96,7 @@ def same_map(a: Any, b: Any) -> bool:
 
 
 def draw_scenario(ax: Any, scenario: Any) -> None:
-    """Walls, obstacles (filled polygons), and the map's extent on ``ax``."""
+    """Walls, obstacles (filled polygons), and the map's extent on ``ax`` (axes in m)."""
     from matplotlib.patches import Polygon, Rectangle
 
     xmin, ymin, xmax, ymax = scenario.bounds
@@ -67,24 +110,84 @@ def draw_scenario(ax: Any, scenario: Any) -> None:
     ax.set_ylabel("y (m)")
 
 
-_OUTCOME_MARK = {"success": ("*", "tab:green"), "collision": ("X", "tab:red")}
+def _heading_arrow(ax: Any, x: float, y: float, theta: float, colour: Any) -> None:
+    ax.annotate(
+        "",
+        xy=(x + HEADING_LENGTH * np.cos(theta), y + HEADING_LENGTH * np.sin(theta)),
+        xytext=(x, y),
+        arrowprops={"arrowstyle": "-|>", "color": colour, "lw": 1.2, "mutation_scale": 9},
+        annotation_clip=False,
+    )
 
 
-def plot_trajectories(
-    rows: Sequence[Sequence[Panel]], path: str | Path, suptitle: str = ""
-) -> None:
-    """A grid of panels (one list per row); each panel a map with its paths.
-
-    Each path is drawn from its start (circle of the robot's radius) to its end (a green
-    star at a goal, a red cross at a collision); the goal is a green ring of the env's
-    radius. Paths in one panel are coloured by order (early light, late dark).
-    """
+def _draw_path(ax: Any, p: Path2D, colour: Any) -> None:
+    """One path: the line, the start (a circle of the robot's radius), the heading at the
+    start and the end, and the end marked by the outcome."""
     from matplotlib.patches import Circle
 
+    xy = np.asarray(p.xy, dtype=float).reshape(-1, 2)
+    if not len(xy):
+        return
+    ax.plot(xy[:, 0], xy[:, 1], "-", color=colour, lw=1.3, label=p.label or None)
+    ax.add_patch(Circle(xy[0], RADIUS, fill=False, ec="tab:blue", lw=1.2))
+    if p.theta is not None and len(p.theta):
+        _heading_arrow(ax, *xy[0], float(p.theta[0]), "tab:blue")
+        if len(xy) > 1:
+            _heading_arrow(ax, *xy[-1], float(p.theta[-1]), colour)
+    mark = OUTCOME_MARKS.get(p.outcome)
+    if mark and len(xy) > 1:
+        ax.plot(*xy[-1], marker=mark[0], color=mark[1], ms=9, ls="", mec="k", mew=0.5)
+    goal = p.goal_xy()
+    if goal is not None:
+        ax.add_patch(Circle(goal, p.goal_radius, fill=False, ec="tab:green", lw=1.5))
+        ax.plot(*goal, "+", color="tab:green", ms=6)
+
+
+def legend_handles(paths: Sequence[Path2D], ordered: bool = False) -> list[Any]:
+    """The legend of a trajectory figure: the start, the headings (when known), the goal,
+    each way the drawn paths end, and (``ordered``: several paths share a panel) what the
+    paths' colours mean."""
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D([], [], color="tab:blue", marker="o", mfc="none", ls="", ms=9,
+               label=f"start (robot, radius {RADIUS:g} m)"),
+    ]  # fmt: skip
+    if any(p.theta is not None for p in paths):
+        handles.append(Line2D([], [], color="tab:blue", marker=r"$\rightarrow$", ls="", ms=12,
+                              label="heading at start and end"))  # fmt: skip
+    radii = sorted({p.goal_radius for p in paths if p.goal_xy() is not None})
+    if radii:
+        text = "/".join(f"{r:g}" for r in radii)
+        handles.append(Line2D([], [], color="tab:green", marker="o", mfc="none", ls="", ms=11,
+                              label=f"goal (success radius {text} m)"))  # fmt: skip
+    outcomes = {p.outcome for p in paths}
+    for outcome, (marker, colour, text) in OUTCOME_MARKS.items():
+        if outcome in outcomes:
+            handles.append(Line2D([], [], marker=marker, color=colour, mec="k", mew=0.5,
+                                  ls="", ms=9, label=text))  # fmt: skip
+    if ordered:
+        handles.append(Line2D([], [], color=_PATH_COLOURS(0.5), lw=1.3,
+                              label="paths, first to last: purple to yellow"))  # fmt: skip
+    else:
+        handles.append(Line2D([], [], color="k", lw=1.3, label="path"))
+    return handles
+
+
+def trajectories_figure(rows: Sequence[Sequence[Panel]], suptitle: str = "") -> Any:
+    """A grid of panels (one list per row), each a map with its paths, and one legend
+    below them (:func:`legend_handles`). Several paths in one panel are coloured by their
+    order (viridis: the first purple, the last yellow); a lone path is black. Returns the
+    matplotlib Figure."""
     plt = _pyplot()
     n_rows = len(rows)
-    n_cols = max(len(r) for r in rows)
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.3 * n_cols, 4.3 * n_rows), squeeze=False)
+    n_cols = max(1, max((len(r) for r in rows), default=1))
+    width = max(PANEL_SIZE * n_cols, 6.0)
+    fig, axes = plt.subplots(
+        n_rows, n_cols, figsize=(width, PANEL_SIZE * n_rows + 1.3), squeeze=False,
+        layout="compressed",
+    )  # fmt: skip
+    drawn: list[Path2D] = []
     for r, row in enumerate(rows):
         for c in range(n_cols):
             ax = axes[r][c]
@@ -93,25 +196,27 @@ def plot_trajectories(
                 continue
             panel = row[c]
             draw_scenario(ax, panel.scenario)
-            cmap = plt.get_cmap("viridis")
             n = len(panel.paths)
             for k, p in enumerate(panel.paths):
-                colour = cmap(0.15 + 0.7 * (k / max(n - 1, 1)))
-                xy = np.asarray(p.xy)
-                ax.plot(xy[:, 0], xy[:, 1], "-", color=colour, lw=1.3, label=p.label or None)
-                ax.add_patch(Circle(xy[0], RADIUS, fill=False, ec=colour, lw=0.8))
-                mark = _OUTCOME_MARK.get(p.outcome)
-                if mark:
-                    ax.plot(*xy[-1], marker=mark[0], color=mark[1], ms=9, ls="")
-                goal = getattr(p.scenario, "goal", None)
-                if goal is not None:
-                    ax.add_patch(Circle(goal, 0.3, fill=False, ec="tab:green", lw=1.5))
-            ax.set_title(panel.title, fontsize=9)
-            if any(p.label for p in panel.paths) and n <= 8:
-                ax.legend(fontsize=6, loc="best")
+                _draw_path(ax, p, _PATH_COLOURS(k / max(n - 1, 1)) if n > 1 else "k")
+            drawn.extend(panel.paths)
+            ax.set_title(panel.title, fontsize=9, wrap=True)
+            ax.tick_params(labelsize=8)
+    handles = legend_handles(drawn, ordered=any(len(p.paths) > 1 for row in rows for p in row))
+    ncol = min(len(handles), max(1, int(width // 2.8)))
+    fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=8,
+               frameon=False)  # fmt: skip
     if suptitle:
         fig.suptitle(suptitle, fontsize=10)
-    fig.tight_layout()
+    return fig
+
+
+def plot_trajectories(
+    rows: Sequence[Sequence[Panel]], path: str | Path, suptitle: str = ""
+) -> None:
+    """Save :func:`trajectories_figure` to ``path`` (PNG)."""
+    plt = _pyplot()
+    fig = trajectories_figure(rows, suptitle)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -129,15 +234,16 @@ def panels_of(paths: Sequence[Path2D], what: str, max_panels: int = 3) -> list[P
     return [Panel(f"{what}: {paths[i].label}", paths[i].scenario, [paths[i]]) for i in pick]
 
 
-def plot_learning_curve(
-    rows: Sequence[dict[str, float]], path: str | Path, title: str = "", window: int = 10
-) -> None:
+def learning_curve_figure(
+    rows: Sequence[dict[str, float]], title: str = "", window: int = 10
+) -> Any:
     """Episode return, and success / collision rates (moving averages), against steps.
 
-    ``rows``: monitor rows (``r``, ``l``, ``is_success``, ``collision``).
+    ``rows``: monitor rows (``r``, ``l``, ``is_success``, ``collision``). Returns the
+    matplotlib Figure.
     """
     plt = _pyplot()
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, layout="constrained")
     if rows:
         steps = np.cumsum([row["l"] for row in rows])
         returns = np.array([row["r"] for row in rows])
@@ -147,11 +253,12 @@ def plot_learning_curve(
         def smooth(x: np.ndarray) -> np.ndarray:
             return np.convolve(x, kernel, mode="valid")
 
-        ax1.plot(steps, returns, ".", color="0.6", ms=3, label="episode")
+        ax1.plot(steps, returns, ".", color="0.6", ms=3, label="episode return")
         ax1.plot(steps[w - 1 :], smooth(returns), "-", color="tab:blue", label=f"mean of {w}")
+        labels = {"is_success": "success rate", "collision": "collision rate"}
         for key, colour in (("is_success", "tab:green"), ("collision", "tab:red")):
             values = np.array([row.get(key, 0.0) for row in rows], dtype=float)
-            ax2.plot(steps[w - 1 :], smooth(values), "-", color=colour, label=key)
+            ax2.plot(steps[w - 1 :], smooth(values), "-", color=colour, label=labels[key])
         ax1.legend(fontsize=8)
         ax2.legend(fontsize=8)
     else:
@@ -162,6 +269,14 @@ def plot_learning_curve(
     ax2.set_xlabel("environment steps")
     ax2.set_ylim(-0.05, 1.05)
     fig.suptitle(title or "learning curve", fontsize=10)
-    fig.tight_layout()
+    return fig
+
+
+def plot_learning_curve(
+    rows: Sequence[dict[str, float]], path: str | Path, title: str = "", window: int = 10
+) -> None:
+    """Save :func:`learning_curve_figure` to ``path`` (PNG)."""
+    plt = _pyplot()
+    fig = learning_curve_figure(rows, title, window)
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -143,18 +143,36 @@ def _env_help() -> str:
     )
 
 
+#: What ``facl-nav bench --help`` says before the options (plain text).
+BENCH_DESCRIPTION = (
+    "Train every agent on every env with every seed (the same envs, seeds, env-step budget "
+    "and held-out evaluation seeds for all), evaluate periodically with the deterministic "
+    "policy, and write DIR/runs/*.json, DIR/summary.json, DIR/report.md and PNG plots. "
+    "Running the same command again resumes: finished runs are kept.\n"
+    "Metrics: " + ", ".join(METRICS) + ".\n"
+    "Example (the three behaviours, FACL against PPO and DQN, 5 seeds):\n"
+    "  facl-nav bench --env all --agents facl,ppo,dqn --seeds 5 --steps 20000"
+    " --eval-every 2000 --eval-episodes 10 --out bench_out --workers 2"
+)
+#: Exit codes of ``facl-nav bench`` (its ``--help`` epilog).
+EXIT_CODES: dict[str, dict[int, str]] = {
+    "bench": {
+        0: "every run finished",
+        1: "a run failed (the others are kept; the report says which and why)",
+        2: "bad arguments, or a missing extra (the message names it)",
+        130: "interrupted; finished runs are kept, the same command resumes",
+    }
+}
+#: Agents that are Stable-Baselines3 algorithms (the 'baselines' extra).
+SB3_AGENTS = ("ppo", "dqn", "a2c", "sac")
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``bench`` to the ``facl-nav`` subcommands."""
     p = subparsers.add_parser(
         "bench",
         help="benchmark FACL against Stable-Baselines3 baselines, with statistics",
-        description=(
-            "Train every agent on every env with every seed (same env, seeds, env-step budget "
-            "and held-out evaluation seeds for all), evaluate periodically with the "
-            "deterministic policy, and write DIR/runs/*.json, DIR/summary.json, "
-            "DIR/report.md and PNG plots. Re-running the same command resumes. "
-            "Metrics: " + ", ".join(METRICS) + "."
-        ),
+        description=BENCH_DESCRIPTION,
     )
     p.add_argument(
         "--env",
@@ -170,67 +188,67 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="A[,A...]",
         help="agents, comma-separated; allowed: "
         + ", ".join(AGENTS)
-        + " (default facl,ppo,dqn). The probability of improvement compares facl (or, "
-        "if it is not listed, the first agent) with each other agent",
+        + ". The probability of improvement compares facl (or, if it is not listed, the first"
+        " agent) with each other agent. ppo, dqn, a2c and sac need the 'baselines' extra",
     )
-    p.add_argument(
-        "--seeds", type=positive_int, default=5, help="number of training seeds (default 5)"
-    )
+    p.add_argument("--seeds", type=positive_int, default=5, help="number of training seeds")
     p.add_argument(
         "--seed-offset",
         type=nonnegative_int,
         default=0,
-        help="first training seed; seeds are OFFSET .. OFFSET+N-1 (default 0)",
+        help="first training seed; the seeds are OFFSET .. OFFSET+N-1",
     )
-    p.add_argument("--steps", type=positive_int, required=True, help="env-step budget per run")
+    p.add_argument(
+        "--steps", type=positive_int, required=True, help="env-step budget per run (required)"
+    )
     p.add_argument(
         "--eval-every",
         type=positive_int,
         required=True,
-        help="env steps between evaluations (also evaluated at 0 and at the end)",
+        help="env steps between evaluations, also made at 0 and at the end (required)",
     )
     p.add_argument(
         "--eval-episodes",
         type=positive_int,
         default=10,
-        help="evaluation episodes, one per held-out evaluation seed (default 10)",
+        help="evaluation episodes, one per held-out evaluation seed",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="output directory; rerun to resume (required)"
+    )
     p.add_argument(
         "--scenario",
         default=None,
         help="scenario kwarg of the training and evaluation envs: a scenario name or "
-        "'random' (seeded random cluttered maps). Default: each env's own default (goal "
-        "seeking: open field with a random start and goal per episode; avoidance and "
-        "fusion: random maps)",
+        "'random' (seeded random cluttered maps); default: each env's own (goal seeking: "
+        "the open field with a random start and goal per episode; avoidance and fusion: "
+        "random maps)",
     )
-    p.add_argument(
-        "--workers", type=positive_int, default=1, help="runs executed in parallel (default 1)"
-    )
+    p.add_argument("--workers", type=positive_int, default=1, help="runs executed in parallel")
     p.add_argument(
         "--backend",
         choices=BACKENDS,
         default="local",
-        help="local: process pool; ray: Ray tasks (needs the 'ray' extra). Default local",
+        help="local: a process pool; ray: Ray tasks (needs the 'ray' extra)",
     )
     p.add_argument(
         "--ray-address",
         default=None,
         metavar="ADDR",
         help="join this Ray cluster (e.g. 'auto' or 'ray://host:10001') instead of starting "
-        "a local instance; only with --backend ray",
+        "a local instance; only with --backend ray (default: a local instance)",
     )
     p.add_argument(
         "--torch-threads",
         type=positive_int,
         default=1,
-        help="torch intra-op threads per run, fixed and recorded (default 1)",
+        help="torch intra-op threads per run, fixed and recorded",
     )
     p.add_argument(
         "--bootstrap-reps",
         type=positive_int,
         default=2000,
-        help="bootstrap resamples of each interval (default 2000)",
+        help="bootstrap resamples of each 95 %% interval",
     )
     p.add_argument("--no-progress", action="store_true", help="do not show progress bars")
     p.set_defaults(func=run_bench, _bench_parser=p)
@@ -268,6 +286,13 @@ def run_bench(args: argparse.Namespace) -> int:
     parser: argparse.ArgumentParser = args._bench_parser
     if args.ray_address and args.backend != "ray":
         parser.error("--ray-address needs --backend ray")
+    from facl_nav.cli import require_extra
+
+    sb3 = [a for a in args.agents if a in SB3_AGENTS]
+    if sb3:
+        require_extra("stable_baselines3", "bench", f"--agents {','.join(sb3)}")
+    if args.backend == "ray":
+        require_extra("ray", "bench", "--backend ray")
     command = canonical_command(args)
     from facl_nav.bench.sweep import plan_runs
 

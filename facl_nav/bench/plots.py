@@ -6,6 +6,10 @@
   a symmetric log axis (linear below 1 s).
 * ``final.png``: the final IQM and interval of each agent, per env and metric.
 * ``poi.png``: the probability that the reference agent improves on each baseline.
+
+Each figure is laid out by matplotlib's constrained layout (titles, labels and legends
+never overlap or leave the figure, at any number of envs and metrics); the ``*_figure``
+functions return the figure, the ``plot_*`` functions save it.
 """
 
 from __future__ import annotations
@@ -45,16 +49,18 @@ def _metrics_present(summary: dict[str, Any]) -> list[str]:
     return out
 
 
-def plot_curves(summary: dict[str, Any], x_key: str, path: Path) -> Path:
-    """Learning curves against ``x_key`` (``"env_steps"`` or ``"wall_time_s"``)."""
+def curves_figure(summary: dict[str, Any], x_key: str) -> Any:
+    """Learning curves against ``x_key`` (``"env_steps"`` or ``"wall_time_s"``): IQM and
+    95 % band per agent, one column per env, one row per metric, one legend on top."""
     envs = summary["env_ids"]
     metrics = _metrics_present(summary) or list(CURVE_METRICS[:1])
     fig, axes = plt.subplots(
         len(metrics),
         len(envs),
-        figsize=(3.6 * len(envs), 2.4 * len(metrics)),
+        figsize=(max(3.6 * len(envs), 4.5), 2.4 * len(metrics) + 0.6),
         squeeze=False,
         sharex="col",
+        layout="constrained",
     )
     for j, env_id in enumerate(envs):
         for i, metric in enumerate(metrics):
@@ -86,16 +92,29 @@ def plot_curves(summary: dict[str, Any], x_key: str, path: Path) -> Path:
                 ax.set_xlabel(label, fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    if handles:
-        fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    seen: dict[str, Any] = {}
+    for ax in axes.flat:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(label, handle)
+    if seen:
+        ncol = min(len(seen), max(1, int(fig.get_figwidth() // 1.1)))
+        fig.legend(list(seen.values()), list(seen), loc="outside upper center", ncol=ncol,
+                   fontsize=8, frameon=False)  # fmt: skip
+    return fig
+
+
+def plot_curves(summary: dict[str, Any], x_key: str, path: Path) -> Path:
+    """Save :func:`curves_figure` to ``path``."""
+    return _save(curves_figure(summary, x_key), path)
+
+
+def _save(fig: Any, path: Path) -> Path:
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
 
 
-def plot_final(summary: dict[str, Any], path: Path) -> Path:
+def final_figure(summary: dict[str, Any]) -> Any:
     """Final IQM with 95 % intervals: one panel per env and curve metric, a row per agent."""
     envs = summary["env_ids"]
     metrics = _metrics_present(summary) or list(CURVE_METRICS[:1])
@@ -103,8 +122,12 @@ def plot_final(summary: dict[str, Any], path: Path) -> Path:
     fig, axes = plt.subplots(
         len(metrics),
         len(envs),
-        figsize=(3.2 * len(envs), 0.35 * len(agents) * len(metrics) + 1.0 * len(metrics)),
+        figsize=(
+            max(3.2 * len(envs), 4.0),
+            0.35 * len(agents) * len(metrics) + 1.0 * len(metrics) + 0.3,
+        ),
         squeeze=False,
+        layout="constrained",
     )
     for j, env_id in enumerate(envs):
         for i, metric in enumerate(metrics):
@@ -130,21 +153,28 @@ def plot_final(summary: dict[str, Any], path: Path) -> Path:
                 ax.set_title(_short(env_id), fontsize=9)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3, axis="x")
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return fig
 
 
-def plot_poi(summary: dict[str, Any], path: Path) -> Path | None:
-    """Probability of improvement of the reference agent over each baseline, all envs."""
+def plot_final(summary: dict[str, Any], path: Path) -> Path:
+    """Save :func:`final_figure` to ``path``."""
+    return _save(final_figure(summary), path)
+
+
+def poi_figure(summary: dict[str, Any]) -> Any | None:
+    """Probability of improvement of the reference agent over each baseline, all envs
+    (None when the summary has none)."""
     poi = summary.get("probability_of_improvement") or {}
     metrics = [m for m in POI_METRICS if poi.get(m)]
     if not metrics:
         return None
     baselines = list(poi[metrics[0]])
     fig, axes = plt.subplots(
-        1, len(metrics), figsize=(3.0 * len(metrics), 0.4 * len(baselines) + 1.2), squeeze=False
+        1,
+        len(metrics),
+        figsize=(max(3.4 * len(metrics), 4.0), 0.4 * len(baselines) + 1.4),
+        squeeze=False,
+        layout="constrained",
     )
     for i, metric in enumerate(metrics):
         ax = axes[0][i]
@@ -168,10 +198,13 @@ def plot_poi(summary: dict[str, Any], path: Path) -> Path | None:
         ax.set_ylim(-0.6, len(baselines) - 0.4)
         ax.set_xlabel(f"P({summary['reference_agent']} > baseline), {LABELS[metric]}", fontsize=8)
         ax.tick_params(labelsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def plot_poi(summary: dict[str, Any], path: Path) -> Path | None:
+    """Save :func:`poi_figure` to ``path``; None (nothing written) when there is none."""
+    fig = poi_figure(summary)
+    return None if fig is None else _save(fig, path)
 
 
 def write_plots(summary: dict[str, Any], out: Path) -> list[Path]:

@@ -2,11 +2,16 @@
 
 ``rgb_array`` draws on an off-screen pygame Surface and never touches ``pygame.display``;
 ``human`` opens a window. pygame is imported lazily (the ``render`` extra).
+
+:func:`frame_figure` puts an ``rgb_array`` frame on axes in metres, with the start
+marked and a legend of what each colour is (:func:`save_frame_figure` writes it: what
+``facl-nav render`` draws).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -89,3 +94,65 @@ class Renderer:
         if self.window is not None:
             self.pygame.display.quit()
             self.window = None
+
+
+def _rgb(colour: tuple[int, int, int]) -> tuple[float, float, float]:
+    return (colour[0] / 255, colour[1] / 255, colour[2] / 255)
+
+
+def frame_figure(env: Any, title: str = "") -> Any:
+    """``env``'s ``rgb_array`` frame (an env made with ``render_mode="rgb_array"``, after
+    ``reset``) on axes in metres, with the episode's start marked and a legend of the
+    walls and obstacles, the robot and its heading, the sonar cones, the path, the start
+    and the goal with its radius. Returns the matplotlib Figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    u = env.unwrapped
+    frame = u.render()
+    xmin, ymin, xmax, ymax = u.scenario.bounds
+    # The map's longer side is 6.5 in; the legend and the labels get room beside it.
+    side = 6.5 / max(xmax - xmin, ymax - ymin)
+    map_w, map_h = (xmax - xmin) * side, (ymax - ymin) * side
+    fig, ax = plt.subplots(figsize=(map_w + 3.6, max(map_h, 3.0) + 1.2), layout="compressed")
+    ax.imshow(frame, extent=(xmin, xmax, ymin, ymax), origin="upper", interpolation="none")
+    handles: list[Any] = [
+        Patch(fc=_rgb(OBSTACLE), ec=_rgb(WALL), label="walls and obstacles"),
+        Line2D([], [], ls="", marker="o", ms=10, mfc=_rgb(ROBOT), mec=_rgb(ROBOT),
+               label="robot (white line: heading)"),
+        Line2D([], [], color=_rgb(SONAR), lw=1, label="sonar cones (range read)"),
+    ]  # fmt: skip
+    if len(u.path) > 1:
+        handles.append(Line2D([], [], color=_rgb(PATH), lw=2, label="path"))
+    if u.path:
+        sx, sy = u.path[0]
+        ax.plot(sx, sy, "s", ms=8, mfc="none", mec="k", mew=1.5)
+        handles.append(Line2D([], [], ls="", marker="s", ms=8, mfc="none", mec="k", mew=1.5,
+                              label="start"))  # fmt: skip
+    if u.goal is not None and u.task.uses_goal:
+        handles.append(Line2D([], [], ls="", marker="o", ms=10, mfc="none", mec=_rgb(GOAL),
+                              mew=2, label=f"goal (radius {u.task.goal_radius:g} m)"))  # fmt: skip
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
+    return fig
+
+
+def save_frame_figure(env: Any, path: str | Path, title: str = "") -> Path:
+    """Save :func:`frame_figure` as a PNG at ``path``; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = frame_figure(env, title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
