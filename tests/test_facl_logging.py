@@ -102,7 +102,9 @@ def test_tensorboard_log(tmp_path) -> None:
     try:
         import tensorboard  # noqa: F401
     except ImportError:
-        with pytest.raises(ImportError, match="tensorboard"):
+        with pytest.raises(
+            ImportError, match=r"needs tensorboard: pip install 'facl-nav\[tensorboard"
+        ):
             agent.learn(10)
         return
     agent.learn(240, log_interval=2)
@@ -159,7 +161,7 @@ def test_without_sb3_facl_trains_and_logs_csv(tmp_path) -> None:
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert "refused: tensorboard_log needs Stable-Baselines3" in out.stdout
-    assert "facl-nav[baselines]" in out.stdout
+    assert "pip install 'facl-nav[baselines,tensorboard]'" in out.stdout
     assert out.stdout.count("|    ep_rew_mean") == 2
     rows = read_rows(tmp_path / "progress.csv")
     assert [int(r["time/total_timesteps"]) for r in rows] == [120, 240]

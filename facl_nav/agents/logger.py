@@ -54,8 +54,8 @@ KEYS = (
 )
 #: The output formats the built-in logger writes.
 FORMATS = ("stdout", "csv")
-#: What to install for TensorBoard logging.
-TENSORBOARD_HINT = "pip install 'facl-nav[baselines]' tensorboard"
+#: What to install for TensorBoard logging (SB3's writer and tensorboard).
+TENSORBOARD_HINT = "pip install 'facl-nav[baselines,tensorboard]'"
 
 Exclude = str | tuple[str, ...] | None
 
@@ -225,7 +225,9 @@ def default_logger(
         try:
             return configure_logger(verbose, str(tensorboard_log), tb_log_name, reset_num_timesteps)
         except ImportError as exc:
-            raise ImportError(f"tensorboard_log needs tensorboard: {TENSORBOARD_HINT}") from exc
+            raise ImportError(
+                f"tensorboard_log needs tensorboard: pip install 'facl-nav[tensorboard]' ({exc})"
+            ) from exc
     return configure(None, ["stdout"] if verbose >= 1 else [])
 
 
