@@ -6,6 +6,12 @@ It also times the validation of one obstacle polygon of 1,000 and 10,000 vertice
 and a jagged star) and prints the ratio of the two times: about 10 for a check whose work
 grows with the vertices, 100 for one that tests every pair of edges.
 
+Resets are timed on a fixed map, with a random start and goal on the open field, and with
+a new random map at every reset (the default of avoidance and fusion; each map is kept only
+once a path search proves its goal reachable); the target for the last is 1,500 per second.
+Random-map resets are also given per second of this process's CPU time, which other work
+on the machine does not lower.
+
 Every env is made through ``gymnasium.make`` and driven with random actions drawn up front
 from its action space (so that the cost of ``Box.sample`` is not counted for anyone). The
 bare loop is the same scene (the ``cluttered`` scenario) and ray count (8 sonars x 5 rays)
@@ -49,12 +55,20 @@ def env_steps_per_second(env_id: str, steps: int, **kwargs) -> float:
 
 
 def resets_per_second(env_id: str, n: int, **kwargs) -> float:
+    """Resets per second of wall time after ``reset(seed=0)`` (see :func:`timed_resets`)."""
+    return timed_resets(env_id, n, **kwargs)[0]
+
+
+def timed_resets(env_id: str, n: int, **kwargs) -> tuple[float, float]:
+    """``n`` unseeded resets after ``reset(seed=0)``: (per second of wall time, per second
+    of this process's CPU time). The second is what a machine busy with other work still
+    shows: the wall rate drops with the share of a core this process gets."""
     env = gym.make(env_id, **kwargs)
     env.reset(seed=0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(n):
         env.reset()
-    return n / (time.perf_counter() - t0)
+    return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
 
 def bare_pymunk_steps_per_second(steps: int) -> float:
@@ -136,6 +150,10 @@ def main() -> None:
     results["FusedNavigation-v0 (cluttered, fixed map)"] = median(
         lambda: env_steps_per_second(IDS[2], args.steps, scenario="cluttered")
     )
+    random_maps = {
+        env_id: [timed_resets(env_id, 1000) for _ in range(args.repeats)]
+        for env_id in (IDS[2], "facl_nav/FusedNavigation-v1")
+    }
     resets = {
         "GoalSeeking-v0 (open field, random start/goal)": median(
             lambda: resets_per_second(IDS[0], 2000)
@@ -143,9 +161,18 @@ def main() -> None:
         "FusedNavigation-v0 (fixed cluttered map)": median(
             lambda: resets_per_second(IDS[2], 2000, scenario="cluttered")
         ),
-        "FusedNavigation-v0 (new random map each reset)": median(
-            lambda: resets_per_second(IDS[2], 300)
-        ),
+        **{
+            f"{env_id.split('/')[-1]} (new random map each reset)": float(
+                np.median([wall for wall, _ in runs])
+            )
+            for env_id, runs in random_maps.items()
+        },
+    }
+    resets_cpu = {
+        f"{env_id.split('/')[-1]} (new random map each reset)": float(
+            np.median([cpu for _, cpu in runs])
+        )
+        for env_id, runs in random_maps.items()
     }
     validation = {
         f"{'jagged' if jagged else 'circle'}, {n} vertices": median(
@@ -166,6 +193,7 @@ def main() -> None:
         "facl_nav": facl_nav.__version__,
         "steps_per_second": results,
         "resets_per_second": resets,
+        "resets_per_cpu_second": resets_cpu,
         "fused_vs_lunarlander": results[IDS[2]] / lunar,
         "fused_vs_bare_pymunk": results[IDS[2]] / bare,
         "polygon_validation_s": validation,
@@ -176,9 +204,10 @@ def main() -> None:
     print("| env | steps/s | x LunarLander | x bare pymunk |\n|---|---:|---:|---:|")
     for name, sps in results.items():
         print(f"| {name} | {sps:,.0f} | {sps / lunar:.2f} | {sps / bare:.2f} |")
-    print("\n| resets | per second |\n|---|---:|")
+    print("\n| resets | per second | per CPU second |\n|---|---:|---:|")
     for name, rps in resets.items():
-        print(f"| {name} | {rps:,.0f} |")
+        cpu = resets_cpu.get(name)
+        print(f"| {name} | {rps:,.0f} | {'' if cpu is None else f'{cpu:,.0f}'} |")
     print("\n| obstacle polygon validated | ms |\n|---|---:|")
     for name, sec in validation.items():
         print(f"| {name} | {1000 * sec:.1f} |")

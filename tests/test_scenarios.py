@@ -216,3 +216,38 @@ def test_free_grid_matches_brute_force_on_many_maps_and_both_clearances():
                 ]
             )
             assert np.array_equal(grid.free, brute)
+
+
+@pytest.mark.parametrize(
+    "bit_generator", [np.random.PCG64, np.random.MT19937, np.random.Philox, np.random.SFC64]
+)
+def test_drawing_ahead_gives_the_maps_and_the_state_of_one_call_at_a_time(
+    bit_generator, monkeypatch
+):
+    """The random maps drawn from doubles drawn ahead are those of one generator call per
+    draw, and leave the generator in the same state (the next draws agree)."""
+    from facl_nav.envs import scenarios
+
+    if scenarios._uniform_is_affine():
+        assert isinstance(scenarios._draws(np.random.default_rng(0), 10), scenarios._DrawnAhead)
+    options = [
+        {},
+        {"n_obstacles": 12, "concave_fraction": 0.9},
+        {"size": 6.0, "n_obstacles": 4, "min_start_goal": 2.0},
+        {"size": 3.0, "n_obstacles": 3, "min_start_goal": 0.5},  # shapes too large are left out
+    ]
+    for seed in range(12):
+        for option in options:
+            ahead, one_by_one = np.random.Generator(bit_generator(seed)), None
+            a = random_cluttered(ahead, **option)
+            with monkeypatch.context() as patch:
+                patch.setattr(scenarios, "_draws", lambda rng, most: scenarios._Direct(rng))
+                one_by_one = np.random.Generator(bit_generator(seed))
+                b = random_cluttered(one_by_one, **option)
+            assert len(a.obstacles) == len(b.obstacles)
+            assert all(p.tolist() == q.tolist() for p, q in zip(a.obstacles, b.obstacles))
+            assert (a.start, a.goal) == (b.start, b.goal)
+            assert ahead.random(3).tolist() == one_by_one.random(3).tolist()
+            assert (
+                ahead.integers(1000, size=3).tolist() == one_by_one.integers(1000, size=3).tolist()
+            )

@@ -18,6 +18,7 @@ reset; a walled-in point is an :class:`UnreachableError`.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 from collections.abc import Mapping
@@ -352,20 +353,103 @@ def get_scenario(spec: str | Mapping[str, Any] | Scenario) -> Scenario:
 # --- the random generator ----------------------------------------------------------------
 
 
+class _Direct:
+    """A generator's draws as the random-map code asks for them, as lists of floats."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def random(self, n: int) -> list[float]:
+        """``rng.random(n)``."""
+        return self.rng.random(n).tolist()
+
+    def uniform(self, low: float, high: float, n: int) -> list[float]:
+        """``rng.uniform(low, high, size=n)``."""
+        return self.rng.uniform(low, high, size=n).tolist()
+
+    def close(self) -> None:
+        """Nothing to settle: every draw was taken from the generator."""
+
+
+class _DrawnAhead(_Direct):
+    """The same draws taken from ``n`` doubles drawn at once, for speed: ``random`` hands
+    them out in order and ``uniform`` maps them as numpy does (``low + (high - low) * u``,
+    used only where :func:`_uniform_is_affine` has found numpy to compute exactly that).
+    :meth:`close` puts the generator where the calls one by one would have left it."""
+
+    def __init__(self, rng: np.random.Generator, n: int) -> None:
+        super().__init__(rng)
+        self.state = rng.bit_generator.state
+        self.values = rng.random(n).tolist()
+        self.used = 0
+
+    def random(self, n: int) -> list[float]:
+        out = self.values[self.used : self.used + n]
+        if len(out) < n:
+            raise RuntimeError("more draws asked for than were drawn ahead")
+        self.used += n
+        return out
+
+    def uniform(self, low: float, high: float, n: int) -> list[float]:
+        span = high - low
+        if span < 0:
+            raise ValueError("high - low < 0")  # as numpy's
+        return [low + span * u for u in self.random(n)]
+
+    def close(self) -> None:
+        """Rewind the generator to before the draws ahead, then draw as many doubles as
+        were used (every draw is one double of the generator's stream)."""
+        self.rng.bit_generator.state = self.state
+        self.rng.random(self.used)
+
+
+#: Bit generators whose doubles each take a fixed share of the stream (what
+#: :class:`_DrawnAhead` relies on to rewind and replay).
+_REPLAYABLE = (np.random.PCG64, np.random.PCG64DXSM, np.random.MT19937, np.random.Philox,
+               np.random.SFC64)  # fmt: skip
+
+
+@functools.cache
+def _uniform_is_affine() -> bool:
+    """Does ``Generator.uniform(low, high, size)`` give exactly ``low + (high - low) * u``,
+    ``u`` the generator's ``random()``, in two roundings? True unless this numpy was built
+    to fuse the multiply-add (which changes about every other value, so 768 draws find
+    it)."""
+    for low, high in ((-0.4, 0.4), (0.61, 8.93), (1.7, 8.3), (0.1 + 1 / 3, 9.9 - 1 / 3)):
+        drawn = np.random.Generator(np.random.PCG64(12345)).uniform(low, high, size=192)
+        base = np.random.Generator(np.random.PCG64(12345)).random(192).tolist()
+        if drawn.tolist() != [low + (high - low) * u for u in base]:
+            return False
+    return True
+
+
+def _draws(rng: np.random.Generator, most: int) -> _Direct:
+    """Draws for one map of at most ``most`` doubles: drawn ahead where that gives the
+    same numbers and leaves the generator in the same state, else one call at a time."""
+    if (
+        most > 0
+        and isinstance(rng, np.random.Generator)
+        and type(rng.bit_generator) in _REPLAYABLE
+        and _uniform_is_affine()
+    ):
+        return _DrawnAhead(rng, most)
+    return _Direct(rng)
+
+
 def _random_shape(
-    rng: np.random.Generator, concave_fraction: float
+    draws: _Direct, concave_fraction: float
 ) -> tuple[list[float], list[float], float]:
     """A random obstacle centred on the origin: a box or triangle, or (with probability
     ``concave_fraction``) an L or a U. Returns its vertices' x and y (m, Python floats)
     and its reach: the largest distance (m) of a vertex from the origin.
 
-    The draws are one ``rng.random(5)`` (concave or not, then the four shape numbers) and,
-    for a triangle, one ``rng.uniform(-0.4, 0.4, size=3)``; the arithmetic is plain Python
-    floats, and the reach is ``abs(complex(x, y))``, which is the C library's ``hypot`` as
-    ``np.hypot`` is. The maps of every seed are the ones this generator has always drawn
+    The draws are ``random(5)`` (concave or not, then the four shape numbers) and, for a
+    triangle, ``uniform(-0.4, 0.4, 3)``; the arithmetic is plain Python floats, and the
+    reach is ``abs(complex(x, y))``, which is the C library's ``hypot`` as ``np.hypot``
+    is. The maps of every seed are the ones this generator has always drawn
     (``tests/test_scenarios.py`` pins some; ``benchmarks/reset_hashes.py`` checks 2,400).
     """
-    concave_draw, u0, u1, u2, u3 = rng.random(5).tolist()
+    concave_draw, u0, u1, u2, u3 = draws.random(5)
     if concave_draw < concave_fraction:
         if u0 < 0.5:  # L
             a, b, t = 1.0 + 1.2 * u1, 1.0 + 1.2 * u2, 0.2 + 0.2 * u3
@@ -381,7 +465,7 @@ def _random_shape(
     else:
         # Vertices about 120 degrees apart (+-23 degrees): no sliver triangles.
         r = 0.4 + 0.5 * u1
-        jitter = rng.uniform(-0.4, 0.4, size=3).tolist()
+        jitter = draws.uniform(-0.4, 0.4, 3)
         angles = [2 * math.pi * k / 3 + jitter[k] for k in range(3)]
         xs = [r * math.cos(t) for t in angles]
         ys = [r * math.sin(t) for t in angles]
@@ -393,24 +477,37 @@ def _random_shape(
     return rx, ry, max(map(abs, map(complex, rx, ry)))
 
 
+#: Most doubles one shape and its centre take (5 for the shape, 3 for a triangle's
+#: corners, 2 for the centre).
+_DRAWS_PER_SHAPE = 10
+
+
 def _place_obstacles(
     rng: np.random.Generator, size: float, n_obstacles: int, concave_fraction: float
 ) -> tuple[np.ndarray, ...]:
     """Up to ``n_obstacles`` random shapes (:func:`_random_shape`) at random centres in a
     ``size`` m square map, none within 0.6 m (reach to reach) of another; at most
-    ``4 * n_obstacles`` shapes are drawn. Each centre is one ``rng.uniform`` call."""
+    ``4 * n_obstacles`` shapes are drawn. Each centre is ``uniform(reach + 0.1, size -
+    reach - 0.1, 2)``; a shape too large for the map (the low bound above the high one)
+    is left out and draws no centre."""
+    draws = _draws(rng, _DRAWS_PER_SHAPE * 4 * n_obstacles)
     polys: list[np.ndarray] = []
     centres: list[tuple[float, float, float]] = []
-    for _k in range(n_obstacles * 4):
-        if len(polys) == n_obstacles:
-            break
-        xs, ys, reach = _random_shape(rng, concave_fraction)
-        c = rng.uniform(reach + 0.1, size - reach - 0.1, size=2)
-        cx, cy = c.tolist()
-        if any(abs(complex(cx - x, cy - y)) < reach + r + 0.6 for x, y, r in centres):
-            continue
-        polys.append(np.ascontiguousarray(np.array([xs, ys]).T) + c)
-        centres.append((cx, cy, reach))
+    try:
+        for _k in range(n_obstacles * 4):
+            if len(polys) == n_obstacles:
+                break
+            xs, ys, reach = _random_shape(draws, concave_fraction)
+            low, high = reach + 0.1, size - reach - 0.1
+            if high - low < 0:  # it cannot fit anywhere
+                continue
+            cx, cy = draws.uniform(low, high, 2)
+            if any(abs(complex(cx - x, cy - y)) < reach + r + 0.6 for x, y, r in centres):
+                continue
+            polys.append(np.ascontiguousarray(np.array([xs, ys]).T) + np.array([cx, cy]))
+            centres.append((cx, cy, reach))
+    finally:
+        draws.close()
     return tuple(polys)
 
 
