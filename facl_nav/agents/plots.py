@@ -253,12 +253,13 @@ def learning_curve_figure(
         def smooth(x: np.ndarray) -> np.ndarray:
             return np.convolve(x, kernel, mode="valid")
 
+        line = "-" if len(rows) > w else "o-"  # a single smoothed point still shows
         ax1.plot(steps, returns, ".", color="0.6", ms=3, label="episode return")
-        ax1.plot(steps[w - 1 :], smooth(returns), "-", color="tab:blue", label=f"mean of {w}")
+        ax1.plot(steps[w - 1 :], smooth(returns), line, color="tab:blue", label=f"mean of {w}")
         labels = {"is_success": "success rate", "collision": "collision rate"}
         for key, colour in (("is_success", "tab:green"), ("collision", "tab:red")):
             values = np.array([row.get(key, 0.0) for row in rows], dtype=float)
-            ax2.plot(steps[w - 1 :], smooth(values), "-", color=colour, label=labels[key])
+            ax2.plot(steps[w - 1 :], smooth(values), line, color=colour, label=labels[key])
         ax1.legend(fontsize=8)
         ax2.legend(fontsize=8)
     else:
