@@ -315,13 +315,14 @@ BREAKPOINTS: dict[str, dict[str, tuple[float, ...]]] = {
 #: ``-v1`` ids), each measured in benchmarks/RESULTS.md (issue-12 ablations). Fusion fronts
 #: at 0.4 / 0.8 m: with the v1 avoidance range (0.8 m ahead) the two front sets change over
 #: where the reward does; the project's hand-written rule projected on the 216 rules (each
-#: rule electing the rule's action at its peaks) reaches 64 % on 100 held-out maps with the
-#: paper-shaped 0.5 / 1.8 m fronts and 84 % with 0.4 / 0.8 m. Fusion bearing sets at -25 /
+#: rule electing the rule's action at its peaks) reaches 65 % on 100 maps with the
+#: paper-shaped 0.5 / 1.8 m fronts and 88 % with 0.4 / 0.8 m. Fusion bearing sets at -25 /
 #: 0 / 25 deg instead of 45: the turn towards the goal saturates at 25 deg of bearing.
 #: Fusion side sets at 0.3 / 0.6 / 1.2 m instead of 0.35 / 0.8 / 1.6 m: the v1 avoidance
 #: range (0.45 m aside) falls between near and medium, and the side rules split the 1.2 m
-#: a robot needs to turn past an obstacle beside it (the rule projected: 87 % -> 90 % on 60
-#: maps of seeds 200000-200059; FACL, 10 seeds: median 79.5 % -> 83.5 %, worst 71 -> 79 %).
+#: a robot needs to turn past an obstacle beside it (the rule projected: 88 % -> 91 % on 100
+#: maps of seeds 200000-200099, benchmarks/screens/rule_projection.py; FACL, 10 seeds x 100
+#: held-out maps: median 79.5 % -> 83.5 %, worst seed 71 -> 79 %).
 VERSION_PEAKS: dict[tuple[str, int], dict[str, tuple[float, ...]]] = {
     ("fused", 1): {
         "min_d90_d50": (0.3, 0.6, 1.2),
