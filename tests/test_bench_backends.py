@@ -19,11 +19,25 @@ STEPS, EVAL_EVERY = 1104, 1104
 
 @pytest.fixture(scope="session")
 def local_ray() -> Any:
-    """One local Ray instance (2 CPUs) for the whole test session."""
+    """One local Ray instance (2 CPUs) for the whole test session.
+
+    ``ray.init`` installs its own SIGTERM (and other) handlers in this process; they are
+    put back as they were, so that the tests that follow (the P2OS stop path's signal
+    tests) find the process's own handlers.
+    """
+    import signal
+
     ray = pytest.importorskip("ray")
+    names = ("SIGTERM", "SIGINT", "SIGHUP", "SIGQUIT")
+    signals = [getattr(signal, name) for name in names if hasattr(signal, name)]
+    handlers = {sig: signal.getsignal(sig) for sig in signals}
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
     yield ray
     ray.shutdown()
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
 
 
 def _numbers(records: dict[str, dict[str, Any]]) -> dict[str, Any]:

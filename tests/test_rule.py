@@ -100,5 +100,6 @@ def test_bench_and_eval_take_the_rule(tmp_path, capsys):
     assert main(["eval", "--agent", "rule", "--env", "facl_nav/GoalSeeking-v0",
                  "--episodes", "3"]) == 0  # fmt: skip
     assert "success 100.0%" in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="needs --env"):
+    with pytest.raises(SystemExit) as exc:  # a usage error: exit 2, the message on stderr
         main(["eval", "--agent", "rule"])
+    assert exc.value.code == 2 and "needs --env" in capsys.readouterr().err
