@@ -52,8 +52,11 @@ def test_bad_scenarios_are_refused_with_the_part_named(data, match):
 
 
 def test_unknown_name():
-    with pytest.raises(ScenarioError, match="unknown scenario 'moon'.*open_field"):
+    with pytest.raises(ScenarioError, match="unknown scenario 'moon'.*open_field") as info:
         get_scenario("moon")
+    assert "random" in str(info.value)  # named as what an env takes, not as a map
+    with pytest.raises(ScenarioError, match="'random' is not one map.*open_field"):
+        get_scenario("random")
 
 
 def test_concave_polygon_accepted_and_round_trips():

@@ -342,9 +342,16 @@ def get_scenario(spec: str | Mapping[str, Any] | Scenario) -> Scenario:
     if isinstance(spec, Scenario):
         return spec
     if isinstance(spec, str):
+        if spec == "random":
+            raise ScenarioError(
+                "'random' is not one map: it draws a new one at every reset of an env"
+                " (gym.make(..., scenario='random')); get_scenario takes a fixed map:"
+                f" {', '.join(SCENARIO_DATA)}, or plain data"
+            )
         if spec not in SCENARIO_DATA:
             raise ScenarioError(
-                f"unknown scenario {spec!r}; named scenarios: {', '.join(SCENARIOS)}"
+                f"unknown scenario {spec!r}; named maps: {', '.join(SCENARIO_DATA)};"
+                " an env also takes 'random' (a new map at every reset)"
             )
         return from_dict(SCENARIO_DATA[spec], name=spec)
     return from_dict(spec)
