@@ -22,6 +22,16 @@ Everything an SB3 baseline needs to be compared fairly with FACL lives here:
   :func:`algorithm_class` gives the SB3 class of an algorithm's name (to ``load`` a model).
 * :class:`StopAtBudget`: an SB3 callback that stops training at an exact env-step budget
   (PPO and DQN otherwise overshoot to the end of their rollout / train_freq chunk).
+* :func:`save_baseline`, :func:`load_baseline`, :func:`read_baseline_meta`: an SB3 model
+  file that carries its task. SB3 writes a zip archive; :func:`save_baseline` adds one
+  member to it, ``facl_nav.json`` (:data:`META_MEMBER`), holding the algorithm, the env id
+  and its version, the task settings (:meth:`facl_nav.envs.task_config.TaskConfig.to_dict`,
+  action variant included), whether observations are rescaled (:func:`wrap_observation`)
+  and the spaces. SB3's own ``load`` ignores the member; ``facl-nav run`` reads it to drive
+  the model on the robot in the task it learned. A model saved without it (by
+  ``model.save`` directly, or before facl-nav recorded it) can be given its task once with
+  :func:`record_task`. :func:`model_kind` tells a FACL ``.npz`` from an SB3 ``.zip`` by
+  content.
 
 Observations are rescaled to [-1, 1] from the env's finite Box bounds with Gymnasium's
 ``RescaleObservation`` wrapper (:func:`wrap_observation`), a fixed affine map applied to the
@@ -48,8 +58,11 @@ variants before relying on the choice.
 
 from __future__ import annotations
 
+import json
 import weakref
+import zipfile
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -246,8 +259,10 @@ _BUILT: weakref.WeakKeyDictionary[Any, dict[str, Any]] = weakref.WeakKeyDictiona
 def baseline_info(model: Any) -> dict[str, Any]:
     """What :func:`make_baseline` recorded of ``model`` (a copy): ``algo``, ``env_id``,
     ``task`` (the behaviour whose table entry was used, None for the zoo base),
-    ``n_envs``, ``rescale_obs``, ``hyperparameters`` (JSON-friendly) and
-    ``torch_threads``. An empty dict for any other object (a loaded model, a FACL agent)."""
+    ``task_config`` (the dict of the env's :class:`~facl_nav.envs.task_config.TaskConfig`,
+    None for an env without one), ``n_envs``, ``rescale_obs``, ``hyperparameters``
+    (JSON-friendly) and ``torch_threads``. An empty dict for any other object (a loaded
+    model, a FACL agent)."""
     try:
         return dict(_BUILT.get(model, {}))
     except TypeError:  # not weak-referenceable: not a model make_baseline built
@@ -392,13 +407,250 @@ def make_baseline(
 
     vec = DummyVecEnv([make_one for _ in range(n_envs)])
     model = algorithm_class(key)("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, **params)
+    config = getattr(vec.envs[0].unwrapped, "task_config", None)
     _BUILT[model] = {
         "algo": key,
         "env_id": env_id,
         "task": task,
+        "task_config": None if config is None else config.to_dict(),
         "n_envs": n_envs,
         "rescale_obs": rescale,
         "hyperparameters": describe_hyperparameters(params),
         "torch_threads": threads,
     }
     return model
+
+
+# --- model files that carry their task ---------------------------------------------------
+
+#: The member :func:`save_baseline` adds to SB3's zip archive.
+META_MEMBER = "facl_nav.json"
+#: Its ``format`` field, and the format versions this code reads.
+META_FORMAT = "facl-nav SB3 model"
+META_FORMAT_VERSION = 1
+#: The fields of the member (all written by :func:`save_baseline`).
+META_KEYS = (
+    "format",
+    "format_version",
+    "algo",
+    "env_id",
+    "env_version",
+    "task_config",
+    "rescale_obs",
+    "observation_shape",
+    "action_space",
+)
+
+
+class BaselineFileError(ValueError):
+    """An SB3 model file that cannot be used: not one, damaged, or without its task."""
+
+
+class MissingTaskError(BaselineFileError):
+    """An SB3 model file without the :data:`META_MEMBER` that says its task."""
+
+
+def model_kind(path: str | Path) -> str | None:
+    """``"facl"`` for a FACL model (an ``.npz`` archive with a ``meta`` header), ``"sb3"``
+    for an SB3 model (a zip with ``data`` and ``policy.pth``), None for anything else (no
+    file, not a zip, another zip). Read from the content, whatever the file's suffix."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+    except (OSError, zipfile.BadZipFile, ValueError):
+        return None
+    if "meta.npy" in names:
+        return "facl"
+    if "data" in names and "policy.pth" in names:
+        return "sb3"
+    return None
+
+
+def _space_record(space: gym.Space) -> dict[str, Any]:
+    if isinstance(space, gym.spaces.Discrete):
+        return {"type": "Discrete", "n": int(space.n)}
+    if isinstance(space, gym.spaces.Box):
+        return {"type": "Box", "shape": list(space.shape)}
+    return {"type": type(space).__name__}
+
+
+def _id_version(env_id: str | None) -> int | None:
+    if not env_id:
+        return None
+    from gymnasium.envs.registration import parse_env_id
+
+    try:
+        return parse_env_id(env_id)[2]
+    except gym.error.Error:
+        return None
+
+
+def _meta_record(
+    model: Any,
+    algo: str,
+    env_id: str | None,
+    task_config: Any,
+    rescale_obs: bool,
+) -> dict[str, Any]:
+    from facl_nav.envs.task_config import TaskConfig
+
+    config = TaskConfig.coerce(task_config)
+    action = model.action_space
+    wanted = "discrete" if isinstance(action, gym.spaces.Discrete) else "continuous"
+    if config.action_type != wanted:
+        raise BaselineFileError(
+            f"the model acts in {action} but its task config says action_type"
+            f" {config.action_type!r}"
+        )
+    return {
+        "format": META_FORMAT,
+        "format_version": META_FORMAT_VERSION,
+        "algo": _check_algo(algo),
+        "env_id": env_id,
+        "env_version": _id_version(env_id),
+        "task_config": config.to_dict(),
+        "rescale_obs": bool(rescale_obs),
+        "observation_shape": list(model.observation_space.shape),
+        "action_space": _space_record(action),
+    }
+
+
+def _write_meta(path: Path, record: dict[str, Any]) -> None:
+    """Add (or replace) :data:`META_MEMBER` in the zip at ``path``."""
+    text = json.dumps(record, indent=2) + "\n"
+    with zipfile.ZipFile(path) as archive:
+        present = META_MEMBER in archive.namelist()
+    if not present:
+        with zipfile.ZipFile(path, "a", compression=zipfile.ZIP_DEFLATED) as archive:
+            archive.writestr(META_MEMBER, text)
+        return
+    tmp = path.with_name(path.name + ".tmp")  # zipfile cannot replace a member: copy
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            if item.filename != META_MEMBER:
+                dst.writestr(item, src.read(item.filename))
+        dst.writestr(META_MEMBER, text)
+    tmp.replace(path)
+
+
+def save_baseline(
+    model: Any,
+    path: str | Path,
+    *,
+    env_id: str | None = None,
+    task_config: Any = None,
+    rescale_obs: bool | None = None,
+) -> Path:
+    """Save an SB3 model with its task: ``model.save(path)`` (``.zip`` appended if
+    missing), then the :data:`META_MEMBER` added to the archive. Returns the path written.
+
+    What :func:`baseline_info` recorded of a :func:`make_baseline` model fills each
+    argument not given; for another model the task config is read from its env
+    (``model.get_env()``, whose first copy's ``unwrapped.task_config``). A model whose task
+    cannot be told is a :class:`BaselineFileError` (nothing written)."""
+    info = baseline_info(model)
+    algo = info.get("algo") or type(model).__name__.lower()
+    env_id = env_id if env_id is not None else info.get("env_id")
+    if task_config is None:
+        task_config = info.get("task_config")
+    if task_config is None and model.get_env() is not None:
+        task_config = getattr(model.get_env().get_attr("unwrapped")[0], "task_config", None)
+    if task_config is None:
+        raise BaselineFileError(
+            "cannot tell the task of this SB3 model: pass task_config= (a TaskConfig or its dict)"
+        )
+    if rescale_obs is None:
+        rescale_obs = bool(info.get("rescale_obs", False))
+    record = _meta_record(model, algo, env_id, task_config, rescale_obs)
+    path = Path(path)
+    if path.suffix != ".zip":
+        path = path.with_name(path.name + ".zip")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    _write_meta(path, record)
+    return path
+
+
+def read_baseline_meta(path: str | Path) -> dict[str, Any]:
+    """The :data:`META_MEMBER` of an SB3 model file, checked (every key, a known algorithm,
+    a valid task config); :class:`MissingTaskError` if the file has none,
+    :class:`BaselineFileError` for anything else wrong. Does not import SB3."""
+    from facl_nav.envs.task_config import TaskConfig
+
+    path = Path(path)
+    if model_kind(path) != "sb3":
+        raise BaselineFileError(f"{path} is not a Stable-Baselines3 model file")
+    with zipfile.ZipFile(path) as archive:
+        if META_MEMBER not in archive.namelist():
+            raise MissingTaskError(f"{path} does not record the task it was trained on")
+        try:
+            record = json.loads(archive.read(META_MEMBER).decode())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise BaselineFileError(f"{path}: its {META_MEMBER} is not valid JSON: {exc}") from None
+    if not isinstance(record, dict) or record.get("format") != META_FORMAT:
+        raise BaselineFileError(f"{path}: its {META_MEMBER} is not a {META_FORMAT} record")
+    if record.get("format_version") != META_FORMAT_VERSION:
+        raise BaselineFileError(
+            f"{path} has {META_MEMBER} format {record.get('format_version')!r}; this version"
+            f" reads {META_FORMAT_VERSION}"
+        )
+    missing = [k for k in META_KEYS if k not in record]
+    if missing:
+        raise BaselineFileError(f"{path}: its {META_MEMBER} lacks {missing}")
+    try:
+        _check_algo(str(record["algo"]))
+        record["task_config"] = TaskConfig.from_dict(record["task_config"])
+    except (ValueError, TypeError) as exc:
+        raise BaselineFileError(f"{path}: its {META_MEMBER} is invalid: {exc}") from None
+    return record
+
+
+def load_baseline(path: str | Path) -> tuple[Any, dict[str, Any]]:
+    """(the SB3 model, on CPU; its :func:`read_baseline_meta` record, whose
+    ``task_config`` is a :class:`~facl_nav.envs.task_config.TaskConfig`). Imports SB3."""
+    record = read_baseline_meta(path)
+    try:
+        model = algorithm_class(record["algo"]).load(path, device="cpu")
+    except (zipfile.BadZipFile, ValueError, KeyError, RuntimeError) as exc:
+        raise BaselineFileError(f"{path} is not a readable {record['algo']} model: {exc}") from None
+    return model, record
+
+
+def record_task(
+    path: str | Path,
+    algo: str,
+    env_id: str,
+    env_kwargs: Mapping[str, Any] | None = None,
+    rescale_obs: bool | None = None,
+) -> dict[str, Any]:
+    """Give an SB3 model file saved without its task (``model.save`` directly, or before
+    facl-nav recorded it) the task it was trained on, once: ``env_id`` and ``env_kwargs``
+    as given to ``gym.make`` in training (``action_type`` defaults to
+    :func:`action_type`'s, ``rescale_obs`` to the table's). The model is loaded, its
+    spaces checked against that env's, and :data:`META_MEMBER` written into the file.
+    Returns the record written."""
+    import facl_nav  # noqa: F401  (registers the ids)
+
+    key = _check_algo(algo)
+    kwargs = {"action_type": action_type(key, env_id, env_kwargs), **(env_kwargs or {})}
+    env = gym.make(env_id, **kwargs)
+    try:
+        config = env.unwrapped.task_config
+        if rescale_obs is None:
+            rescale_obs = bool(hyperparameters(key, env_id, kwargs).get("rescale_obs", False))
+        wrapped = wrap_observation(env) if rescale_obs else env
+        model = algorithm_class(key).load(path, device="cpu")
+        if (
+            model.observation_space.shape != wrapped.observation_space.shape
+            or model.action_space != wrapped.action_space
+        ):
+            raise BaselineFileError(
+                f"{path} acts on observations {model.observation_space.shape} and actions"
+                f" {model.action_space}; {env_id} with {kwargs} has"
+                f" {wrapped.observation_space.shape} and {wrapped.action_space}"
+            )
+    finally:
+        env.close()
+    record = _meta_record(model, key, env_id, config, rescale_obs)
+    _write_meta(Path(path), record)
+    return record

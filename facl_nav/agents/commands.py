@@ -389,13 +389,14 @@ def _sb3_eval_env(algo: str, env_id: str, kwargs: dict[str, Any]) -> gym.Env:
 def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> int:
     """``facl-nav train --agent ppo|dqn|a2c|sac``: the SB3 model with the project's table.
 
-    Writes ``model.zip`` (SB3's format), ``monitor.csv`` (the first env copy's episodes),
-    ``learning_curve.png``, ``trajectories.png`` and ``summary.json``.
+    Writes ``model.zip`` (SB3's format, with the task it learned in its ``facl_nav.json``
+    member: :func:`facl_nav.agents.baselines.save_baseline`), ``monitor.csv`` (the first
+    env copy's episodes), ``learning_curve.png``, ``trajectories.png`` and ``summary.json``.
     """
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
 
-    from facl_nav.agents.baselines import baseline_info, make_baseline
+    from facl_nav.agents.baselines import baseline_info, make_baseline, save_baseline
 
     algo = args.agent
     monitors: list[Any] = []
@@ -432,12 +433,12 @@ def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> in
     t0 = time.perf_counter()
     model.learn(args.steps, callback=Progress())
     train_s = time.perf_counter() - t0
-    model.save(out / "model.zip")
+    model_path = save_baseline(model, out / "model.zip")  # with its task (facl_nav.json)
     model.get_env().close()
 
     _finish_training(
         args, out, model, algo.upper(), monitors[0], _sb3_eval_env(algo, args.env, kwargs),
-        kwargs, baseline_info(model), train_s, out / "model.zip",
+        kwargs, baseline_info(model), train_s, model_path,
     )  # fmt: skip
     return 0
 
