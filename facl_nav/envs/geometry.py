@@ -97,17 +97,25 @@ def point_segments_distance(px: float, py: float, segs: np.ndarray) -> float:
         ay = segs[k, 1]
         ex = segs[k, 2] - ax
         ey = segs[k, 3] - ay
-        ll = ex * ex + ey * ey
-        t = 0.0
-        if ll > _EPS:
-            t = ((px - ax) * ex + (py - ay) * ey) / ll
-            t = min(1.0, max(0.0, t))
-        qx = ax + t * ex - px
-        qy = ay + t * ey - py
-        d = np.sqrt(qx * qx + qy * qy)
+        d = _segment_distance(px, py, ax, ay, ex, ey, ex * ex + ey * ey)
         if d < best:
             best = d
     return best
+
+
+@njit(cache=True)
+def _segment_distance(
+    px: float, py: float, ax: float, ay: float, ex: float, ey: float, ll: float
+) -> float:
+    """Euclidean distance (m) from the point to the segment from (ax, ay) to
+    (ax + ex, ay + ey); ``ll`` is its squared length ex * ex + ey * ey."""
+    t = 0.0
+    if ll > _EPS:
+        t = ((px - ax) * ex + (py - ay) * ey) / ll
+        t = min(1.0, max(0.0, t))
+    qx = ax + t * ex - px
+    qy = ay + t * ey - py
+    return np.sqrt(qx * qx + qy * qy)
 
 
 @njit(cache=True)
@@ -219,13 +227,7 @@ def free_grid(
                 if d2 < near2:
                     occupied[r, c] = True
                 elif d2 <= far2:  # too close to call: point_segments_distance's arithmetic
-                    t = 0.0
-                    if ll > _EPS:
-                        t = ((px - ax) * ex + (py - ay) * ey) / ll
-                        t = min(1.0, max(0.0, t))
-                    qx = ax + t * ex - px
-                    qy = ay + t * ey - py
-                    if np.sqrt(qx * qx + qy * qy) <= clearance:
+                    if _segment_distance(px, py, ax, ay, ex, ey, ll) <= clearance:
                         occupied[r, c] = True
     return ~occupied
 
