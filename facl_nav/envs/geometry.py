@@ -125,16 +125,24 @@ def point_in_polygon(px: float, py: float, poly: np.ndarray) -> bool:
     n = poly.shape[0]
     j = n - 1
     for i in range(n):
-        xi = poly[i, 0]
-        yi = poly[i, 1]
-        xj = poly[j, 0]
-        yj = poly[j, 1]
-        if (yi > py) != (yj > py):
-            xc = xi + (py - yi) * (xj - xi) / (yj - yi)
-            if px < xc:
-                inside = not inside
+        if px < _edge_crossing(poly, i, j, py):  # False for NaN (no crossing)
+            inside = not inside
         j = i
     return inside
+
+
+@njit(cache=True)
+def _edge_crossing(poly: np.ndarray, i: int, j: int, py: float) -> float:
+    """x (m) at which the polygon's edge from vertex j to vertex i crosses the horizontal
+    line y = ``py`` (one end above it, the other not: the even-odd rule's test), or NaN
+    if it does not cross."""
+    yi = poly[i, 1]
+    yj = poly[j, 1]
+    if (yi > py) != (yj > py):
+        xi = poly[i, 0]
+        xj = poly[j, 0]
+        return xi + (py - yi) * (xj - xi) / (yj - yi)
+    return np.nan
 
 
 #: Width (m) of the band around the clearance where :func:`free_grid` decides a cell by
@@ -183,12 +191,9 @@ def free_grid(
             m = 0
             j = n - 1
             for i in range(n):  # the crossings of point_in_polygon, once per row
-                xi = poly[i, 0]
-                yi = poly[i, 1]
-                xj = poly[j, 0]
-                yj = poly[j, 1]
-                if (yi > py) != (yj > py):
-                    crossings[m] = xi + (py - yi) * (xj - xi) / (yj - yi)
+                xc = _edge_crossing(poly, i, j, py)
+                if not np.isnan(xc):
+                    crossings[m] = xc
                     m += 1
                 j = i
             if m == 0:
