@@ -5,15 +5,21 @@ pseudo-terminal, until SIGINT, SIGTERM, SIGHUP or SIGQUIT (exit 0) or ``--durati
 seconds. Arguments it cannot serve are refused at start-up (exit 2, the message names the
 option and what is allowed); an error while serving ends it with a message (exit 1).
 
-``run`` drives a trained FACL policy on a robot (a device path) or on the emulator
-(``socket://host:port``), in the task the model learned: the P2OS env is made from the
-model's saved task settings (:attr:`facl_nav.agents.facl.FACL.task_config`: behaviour,
-version, observation layout, reward options). ``--task``, ``--version`` and the task
-options in ``--env-kwargs`` only check it: one that differs from the model's is an error,
-before anything connects. Its exit codes (:data:`RUN_EXIT_CODES`): 0 every episode
-succeeded, 3 one did not, 2 bad arguments, 1 a robot or link error, 128 + N interrupted
-by signal N (SIGHUP 129, SIGINT 130, SIGQUIT 131, SIGTERM 143), and 4 when the stop
-sequence could not be delivered (before all the others: the robot may still be moving).
+``run`` drives a trained policy on a robot (a device path) or on the emulator
+(``socket://host:port``), in the task the model learned. The model is a FACL ``.npz``
+(:meth:`facl_nav.agents.facl.FACL.save`) or a Stable-Baselines3 ``.zip`` written by
+``facl-nav train --agent ppo|dqn|a2c|sac`` (:func:`facl_nav.agents.baselines.save_baseline`),
+told apart by content, not by suffix (:func:`facl_nav.agents.baselines.model_kind`); an
+SB3 model needs the ``baselines`` extra (without it: one line naming it, exit 2). The P2OS
+env is made from the model's saved task settings (behaviour, version, action variant,
+observation layout, reward options: the FACL header's ``task_config``, or the SB3 zip's
+``facl_nav.json`` member), and an SB3 model's observations are rescaled as in its
+training. ``--task``, ``--version`` and the task options in ``--env-kwargs`` only check
+it: one that differs from the model's is an error, before anything connects. An SB3 model
+saved without its task (``model.save`` directly, or an older facl-nav) is refused (exit 2)
+with the one-line :func:`facl_nav.agents.baselines.record_task` call that records it.
+Exit codes: :data:`RUN_EXIT_CODES` (4, the stop sequence could not be delivered, wins over
+all the others: the robot may still be moving).
 What it prints about the robot is the link's :class:`~facl_nav.p2os.link.StopReport`:
 it says "the robot was stopped" only when the whole stop sequence went out on a working
 connection.
@@ -47,13 +53,24 @@ DEFAULT_LISTEN = "127.0.0.1:8101"
 RUN_EXIT_CODES: dict[int, str] = {
     0: "every episode reached its goal",
     1: "a robot or link error (or an unexpected one); the message says what the robot got",
-    2: "bad arguments (a task that differs from the model's included); nothing connected",
+    2: "bad arguments, or a model that cannot be driven as asked (a task that differs from"
+    " the model's, an SB3 model without its task or whose spaces differ, a missing extra);"
+    " nothing connected",
     3: "an episode did not succeed (collision, step limit)",
     4: "the stop sequence could not be delivered: the robot may still be moving",
     129: "interrupted by SIGHUP",
     130: "interrupted by SIGINT (Ctrl-C)",
     131: "interrupted by SIGQUIT",
     143: "interrupted by SIGTERM",
+}
+#: Exit codes of the commands, the epilogs of their ``--help`` (:mod:`facl_nav.cli`).
+EXIT_CODES: dict[str, dict[int, str]] = {
+    "run": RUN_EXIT_CODES,
+    "p2os-sim": {
+        0: "stopped by a signal or --duration",
+        1: "an error while serving",
+        2: "arguments it cannot serve",
+    },
 }
 #: Exit code of a run whose stop could not be delivered (it wins over every other code).
 STOP_FAILED_EXIT = 4
@@ -202,15 +219,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     run = subparsers.add_parser(
         "run",
-        help="drive a trained FACL policy on a robot or the emulator",
+        help="drive a trained policy (FACL or SB3) on a robot or the emulator",
         description=(
-            "Load a FACL model and drive it on a P2OS robot over PORT until the goal, a "
-            "collision or --steps. The robot is stopped on exit, on errors and on SIGINT, "
-            "SIGTERM, SIGHUP and SIGQUIT. Exit codes: "
-            + "; ".join(f"{code} {what}" for code, what in RUN_EXIT_CODES.items())
+            "Load a model (FACL .npz, or SB3 .zip written by facl-nav train --agent "
+            "ppo|dqn|..., which needs the 'baselines' extra) and drive it on a P2OS robot "
+            "over PORT, in the task saved in the model, until the goal, a collision or "
+            "--steps. The robot is stopped on exit, on errors and on SIGINT, SIGTERM, "
+            "SIGHUP and SIGQUIT."
         ),
     )
-    run.add_argument("--model", required=True, type=Path, help="a FACL model (.npz)")
+    run.add_argument(
+        "--model",
+        required=True,
+        type=Path,
+        help="a FACL model (.npz) or an SB3 model (.zip) written by facl-nav train",
+    )
     run.add_argument(
         "--port",
         required=True,
@@ -365,6 +388,7 @@ class _Run:
     error: BaseException | None = None
     summaries: list[dict[str, Any]] = field(default_factory=list)
     config: Any = None
+    policy: Any = None  # the _Policy driven
     finished: bool = False
 
 
@@ -392,21 +416,130 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return _report(run)
 
 
+@dataclass
+class _Policy:
+    """A loaded model as ``run`` drives it: FACL or SB3, with the task it learned."""
+
+    kind: str  # "facl" or "sb3"
+    model: Any
+    config: Any  # its TaskConfig
+    name: str  # what is printed before the run
+    record: dict[str, Any] = field(default_factory=dict)  # an SB3 model's facl_nav.json
+    rescale_obs: bool = False  # an SB3 model trained on rescaled observations
+    rescale: Any = None  # then the map of the env's observations (_check_spaces sets it)
+
+    def predict(self, obs: Any, deterministic: bool = True) -> tuple[Any, Any]:
+        if self.rescale is not None:
+            obs = self.rescale(obs)
+        return self.model.predict(obs, deterministic=deterministic)
+
+
+def _old_sb3_message(path: Path) -> str:
+    """Why an SB3 model without its task is refused, and the call that records it."""
+    algo, env_id, kwargs = "ALGO", "ENV_ID", None
+    hint = "with the algorithm, env id and gym.make kwargs it was trained with"
+    summary = path.parent / "summary.json"
+    try:
+        data = json.loads(summary.read_text())
+        if isinstance(data, dict) and isinstance(data.get("agent"), str) and data.get("env"):
+            algo, env_id = data["agent"], data["env"]
+            kwargs = data.get("env_kwargs") or None
+            hint = f"(values from {summary}: check that they are this model's)"
+    except (OSError, ValueError):
+        pass
+    call = f"record_task({str(path)!r}, {algo!r}, {env_id!r}"
+    call += f", env_kwargs={kwargs!r})" if kwargs else ")"
+    return (
+        f"facl-nav run: {path} is an SB3 model that does not record the task it was trained"
+        " on (saved by model.save, or by an older facl-nav); run does not guess the task of"
+        " a robot's policy (--task, --version and --env-kwargs only check a recorded one)."
+        f' Record it once, {hint}: python -c "from facl_nav.agents.baselines import'
+        f' record_task; {call}", or train it again with facl-nav train'
+    )
+
+
+def _load_policy(path: Path) -> _Policy | None:
+    """The model at ``path`` (FACL or SB3, told by content), or None after printing why it
+    cannot be driven (exit 2: nothing connected)."""
+    from facl_nav.agents.baselines import BaselineFileError, MissingTaskError, model_kind
+    from facl_nav.agents.facl import FACL, FACLFileError
+
+    kind = model_kind(path)
+    if kind != "sb3":
+        try:
+            model = FACL.load(path)
+        except FACLFileError as exc:
+            also = ""
+            if path.is_file() and kind is None:
+                also = " (nor an SB3 model: a .zip written by facl-nav train --agent ppo|dqn|...)"
+            print(f"facl-nav run: {exc}{also}", file=sys.stderr)
+            return None
+        return _Policy("facl", model, model.task_config, repr(model))
+    from facl_nav.agents.baselines import load_baseline, read_baseline_meta
+    from facl_nav.cli import missing_extra
+
+    try:
+        read_baseline_meta(path)  # before importing SB3: an old model needs no extra
+        try:
+            model, record = load_baseline(path)
+        except ImportError as exc:
+            found = missing_extra(exc)
+            if found is None:
+                raise
+            module, what, extra = found
+            print(
+                f"facl-nav run: the SB3 model {path} needs {what} (the Python module"
+                f" {module!r}), which is not installed. Install the {extra!r} extra: pip"
+                f" install 'facl-nav[{extra}]' (or everything: pip install 'facl-nav[all]')",
+                file=sys.stderr,
+            )
+            return None
+    except MissingTaskError:
+        print(_old_sb3_message(path), file=sys.stderr)
+        return None
+    except BaselineFileError as exc:
+        print(f"facl-nav run: {exc}", file=sys.stderr)
+        return None
+    config = record["task_config"]
+    name = f"{record['algo'].upper()} model {path} (trained on {record['env_id']})"
+    return _Policy("sb3", model, config, name, record, bool(record["rescale_obs"]))
+
+
+def _check_spaces(policy: _Policy, env: Any, path: Path) -> str | None:
+    """Why an SB3 model cannot act in ``env`` (its observation layout or action space
+    differs), or None; for a rescaled model, sets the map of ``env``'s observations."""
+    if policy.kind != "sb3":
+        return None
+    space = env.observation_space
+    if policy.rescale_obs:
+        from facl_nav.agents.baselines import wrap_observation
+
+        rescaled = wrap_observation(env)  # only its map is used; env is stepped as is
+        space, policy.rescale = rescaled.observation_space, rescaled.observation
+    model = policy.model
+    if model.observation_space.shape != space.shape or model.action_space != env.action_space:
+        return (
+            f"facl-nav run: {path} was trained for observations {model.observation_space.shape}"
+            f" and actions {model.action_space}; the P2OS env of its task"
+            f" {policy.config.label} has {space.shape} and {env.action_space}"
+        )
+    return None
+
+
 def _drive(args: argparse.Namespace, run: _Run) -> int:
     """Load, check, make the env and run the episodes (the env is closed on the way out)."""
     import gymnasium as gym
 
     import facl_nav  # noqa: F401 - registers the env ids
-    from facl_nav.agents.facl import FACL, FACLFileError
+    from facl_nav.agents.facl import FACLFileError
     from facl_nav.envs.task_config import TaskConfigError
     from facl_nav.p2os.link import P2OSError
 
-    try:
-        model = FACL.load(args.model)
-    except FACLFileError as exc:
-        print(f"facl-nav run: {exc}", file=sys.stderr)
+    policy = _load_policy(args.model)
+    if policy is None:
         return 2
-    config = run.config = model.task_config
+    config = run.config = policy.config
+    run.policy = policy
     if config.uses_goal and args.goal is None:
         print(f"facl-nav run: the {config.name} model needs --goal X Y", file=sys.stderr)
         return 2
@@ -435,12 +568,17 @@ def _drive(args: argparse.Namespace, run: _Run) -> int:
     except (TaskConfigError, TypeError) as exc:
         print(f"facl-nav run: {args.model} learned the task {config.label}; {exc}", file=sys.stderr)
         return 2
+    mismatch = _check_spaces(policy, run.env, args.model)
+    if mismatch is not None:  # nothing connected: the env's close has nothing to stop
+        print(mismatch, file=sys.stderr)
+        return 2
     if not args.quiet:
-        print(f"{model!r}: task {config.label}", flush=True)
+        print(f"{policy.name}: task {config.label}", flush=True)
     try:
-        model.set_env(run.env)  # the same task config, checked once more
+        if policy.kind == "facl":
+            policy.model.set_env(run.env)  # the same task config, checked once more
         for episode in range(args.episodes):
-            run.summaries.append(_episode(run.env, model, episode, args))
+            run.summaries.append(_episode(run.env, policy, episode, args))
         run.finished = True
     except (P2OSError, FACLFileError, ValueError) as exc:
         run.error = exc
@@ -509,10 +647,25 @@ def _report(run: _Run) -> int:
         print(f"facl-nav run: {run.error}; {stop}", file=sys.stderr, flush=True)
         return STOP_FAILED_EXIT if stop_failed else 1
     if run.finished:
-        summary = {"summary": run.summaries, "task_config": run.config.to_dict()}
+        summary = {
+            "summary": run.summaries,
+            "task_config": run.config.to_dict(),
+            "model": _model_record(run.policy),
+        }
         print(json.dumps(summary), flush=True)
         if report is not None and report.status in ("failed", "unconfirmed"):
             print(f"facl-nav run: {stop}", file=sys.stderr, flush=True)
     if stop_failed:
         return STOP_FAILED_EXIT
     return 1 if run.code is None else run.code
+
+
+def _model_record(policy: _Policy | None) -> dict[str, Any] | None:
+    """What the summary says of the model driven: its kind, and an SB3 model's algorithm,
+    env id and version and whether its observations were rescaled."""
+    if policy is None:
+        return None
+    if policy.kind == "facl":
+        return {"kind": "facl", "env_id": policy.model.env_id}
+    keys = ("algo", "env_id", "env_version", "rescale_obs")
+    return {"kind": "sb3", **{k: policy.record.get(k) for k in keys}}

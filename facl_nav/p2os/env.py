@@ -21,7 +21,17 @@ default) or 1 (the project's reading); the options ``action_type`` (``continuous
 take the version's defaults when not given. Or ``task_config=`` a
 :class:`~facl_nav.envs.task_config.TaskConfig` (or its dict), such as the one a saved model
 carries (``facl-nav run`` passes it); an option given beside it must agree with it.
-``env.unwrapped.task_config`` is the config in use.
+``env.unwrapped.task_config`` is the config in use. :func:`task_config_of` reads it from a
+model file, FACL or Stable-Baselines3 alike:
+
+    from facl_nav.p2os.env import task_config_of
+    env = gymnasium.make("facl_nav/P2OS-v0", task_config=task_config_of("runs/ppo/model.zip"),
+                         port="socket://127.0.0.1:8101", goal=(2.0, 0.0))
+
+An SB3 model trained by ``facl-nav train`` saw its observations rescaled to [-1, 1]
+(``facl_nav.json``'s ``rescale_obs``): wrap the env in
+:func:`facl_nav.agents.baselines.wrap_observation` before ``model.predict``, as
+``facl-nav run`` does.
 
 ## Spaces
 Those of the task (see :class:`facl_nav.envs.nav_env.NavEnv`).
@@ -57,6 +67,7 @@ whether that stop was delivered (see :class:`~facl_nav.p2os.link.StopReport`). S
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -80,6 +91,21 @@ def _goal_tuple(goal: Any) -> tuple[float, float]:
     if not (np.isfinite(x) and np.isfinite(y)):
         raise ValueError(f"goal must be finite, got {goal!r}")
     return x, y
+
+
+def task_config_of(path: str | Path) -> TaskConfig:
+    """The task a model file learned, for ``task_config=``: a FACL ``.npz``'s header
+    ``task_config`` (:meth:`facl_nav.agents.facl.FACL.load`), or an SB3 ``.zip``'s
+    ``facl_nav.json`` (:func:`facl_nav.agents.baselines.read_baseline_meta`, which needs no
+    SB3), told apart by content. A file that is neither, or an SB3 model saved without its
+    task, is a ``ValueError`` (``FACLFileError``, ``BaselineFileError``) saying why."""
+    from facl_nav.agents.baselines import model_kind, read_baseline_meta
+
+    if model_kind(path) == "sb3":
+        return read_baseline_meta(path)["task_config"]
+    from facl_nav.agents.facl import FACL
+
+    return FACL.load(path).task_config
 
 
 class P2OSEnv(TaskEnv):
