@@ -36,6 +36,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from facl_nav.cli_types import int_at_least
+
 #: Evaluation episodes use seeds from here on, away from any training seed.
 EVAL_SEED_BASE = 100_000
 #: ``facl``, or a Stable-Baselines3 algorithm of :mod:`facl_nav.agents.baselines` (the
@@ -56,13 +58,7 @@ def json_object_arg(text: str) -> dict[str, Any]:
 
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
+    return int_at_least(text, 1, "an integer >= 1")
 
 
 def _env_kwargs(args: argparse.Namespace, action_type: str = "continuous") -> dict[str, Any]:

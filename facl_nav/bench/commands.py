@@ -33,6 +33,7 @@ from collections.abc import Callable
 from facl_nav.bench.agents import AGENTS
 from facl_nav.bench.backends import BACKENDS
 from facl_nav.bench.metrics import METRICS
+from facl_nav.cli_types import int_at_least
 from facl_nav.registration import ENV_SPECS
 
 
@@ -75,24 +76,12 @@ ENV_GROUPS: dict[str, tuple[str, ...]] = _env_groups()
 
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer (>= 1), got {value}")
-    return value
+    return int_at_least(text, 1, "a positive integer", "a positive integer (>= 1)")
 
 
 def nonnegative_int(text: str) -> int:
     """argparse type: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
+    return int_at_least(text, 0, "an integer >= 0")
 
 
 def _choice_list(
