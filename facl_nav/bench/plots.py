@@ -132,28 +132,36 @@ def final_figure(summary: dict[str, Any]) -> Any:
     for j, env_id in enumerate(envs):
         for i, metric in enumerate(metrics):
             ax = axes[i][j]
-            for k, agent in enumerate(agents):
-                iv = summary["final"][env_id][agent][metric]
-                if iv.get("point") is None:
-                    continue
-                ax.errorbar(
-                    iv["point"],
-                    k,
-                    xerr=[[iv["point"] - iv["low"]], [iv["high"] - iv["point"]]],
-                    fmt="o",
-                    ms=4,
-                    capsize=3,
-                    color=f"C{k}",
-                )
-            ax.set_yticks(range(len(agents)))
-            ax.set_yticklabels(agents if j == 0 else [""] * len(agents), fontsize=8)
-            ax.set_ylim(-0.6, len(agents) - 0.4)
+            intervals = [summary["final"][env_id][agent][metric] for agent in agents]
+            _interval_rows(ax, intervals, agents, labelled=j == 0)
             ax.set_xlabel(LABELS[metric], fontsize=8)
             if i == 0:
                 ax.set_title(_short(env_id), fontsize=9)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3, axis="x")
     return fig
+
+
+def _interval_rows(
+    ax: Any, intervals: list[dict[str, Any]], names: list[str], labelled: bool
+) -> None:
+    """Row k of ``ax``: the point of ``intervals[k]`` with its low-high bar in colour Ck
+    (nothing where the point is None), named ``names[k]`` on the y axis if ``labelled``."""
+    for k, iv in enumerate(intervals):
+        if iv.get("point") is None:
+            continue
+        ax.errorbar(
+            iv["point"],
+            k,
+            xerr=[[iv["point"] - iv["low"]], [iv["high"] - iv["point"]]],
+            fmt="o",
+            ms=4,
+            capsize=3,
+            color=f"C{k}",
+        )
+    ax.set_yticks(range(len(names)))
+    ax.set_yticklabels(names if labelled else [""] * len(names), fontsize=8)
+    ax.set_ylim(-0.6, len(names) - 0.4)
 
 
 def plot_final(summary: dict[str, Any], path: Path) -> Path:
@@ -178,24 +186,10 @@ def poi_figure(summary: dict[str, Any]) -> Any | None:
     )
     for i, metric in enumerate(metrics):
         ax = axes[0][i]
-        for k, base in enumerate(baselines):
-            iv = poi[metric][base]["all"]
-            if iv.get("point") is None:
-                continue
-            ax.errorbar(
-                iv["point"],
-                k,
-                xerr=[[iv["point"] - iv["low"]], [iv["high"] - iv["point"]]],
-                fmt="o",
-                ms=4,
-                capsize=3,
-                color=f"C{k}",
-            )
+        intervals = [poi[metric][base]["all"] for base in baselines]
+        _interval_rows(ax, intervals, baselines, labelled=i == 0)
         ax.axvline(0.5, color="grey", ls="--", lw=1)
         ax.set_xlim(0, 1)
-        ax.set_yticks(range(len(baselines)))
-        ax.set_yticklabels(baselines if i == 0 else [""] * len(baselines), fontsize=8)
-        ax.set_ylim(-0.6, len(baselines) - 0.4)
         ax.set_xlabel(f"P({summary['reference_agent']} > baseline), {LABELS[metric]}", fontsize=8)
         ax.tick_params(labelsize=7)
     return fig
