@@ -112,6 +112,23 @@ def _poi_one(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return gt + 0.5 * eq
 
 
+def _paired_strata(
+    x: Sequence[np.ndarray | Sequence[float]],
+    y: Sequence[np.ndarray | Sequence[float]],
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(x[k], y[k]) cleaned by :func:`_clean_strata`, for each stratum k where both have a
+    finite score; a ValueError if x and y have different numbers of strata."""
+    if len(x) != len(y):
+        raise ValueError(f"x and y must have the same number of strata ({len(x)} != {len(y)})")
+    pairs = []
+    for xs, ys in zip(x, y, strict=True):
+        a = _clean_strata([xs])
+        b = _clean_strata([ys])
+        if a and b:
+            pairs.append((a[0], b[0]))
+    return pairs
+
+
 def probability_of_improvement(
     x: Sequence[np.ndarray | Sequence[float]],
     y: Sequence[np.ndarray | Sequence[float]],
@@ -122,14 +139,7 @@ def probability_of_improvement(
     is the normalised Mann-Whitney U statistic, averaged over the strata where both have a
     finite score. Returns NaN if there is no such stratum.
     """
-    if len(x) != len(y):
-        raise ValueError(f"x and y must have the same number of strata ({len(x)} != {len(y)})")
-    vals = []
-    for xs, ys in zip(x, y, strict=True):
-        a = _clean_strata([xs])
-        b = _clean_strata([ys])
-        if a and b:
-            vals.append(float(_poi_one(a[0], b[0])))
+    vals = [float(_poi_one(a, b)) for a, b in _paired_strata(x, y)]
     return float(np.mean(vals)) if vals else float("nan")
 
 
@@ -145,14 +155,7 @@ def probability_of_improvement_ci(
     Runs of X and of Y are resampled independently, with replacement, within each stratum.
     ``n`` of the result is the number of strata used.
     """
-    if len(x) != len(y):
-        raise ValueError(f"x and y must have the same number of strata ({len(x)} != {len(y)})")
-    pairs = []
-    for xs, ys in zip(x, y, strict=True):
-        a = _clean_strata([xs])
-        b = _clean_strata([ys])
-        if a and b:
-            pairs.append((a[0], b[0]))
+    pairs = _paired_strata(x, y)
     if not pairs:
         return NAN_INTERVAL
     point = float(np.mean([_poi_one(a, b) for a, b in pairs]))
