@@ -85,6 +85,19 @@ def _differences(stored: dict[str, Any], expected: dict[str, Any]) -> str:
     return ", ".join(diffs[:4]) + (", ..." if len(diffs) > 4 else "")
 
 
+def _stored_differs(
+    record: dict[str, Any], key: str, expected: dict[str, Any], missing: str
+) -> str | None:
+    """``missing`` if ``record[key]`` is not an object, how it differs from ``expected``
+    if it does, else None."""
+    stored = record.get(key)
+    if not isinstance(stored, dict):
+        return missing
+    if stored != expected:
+        return f"its {key} differs: {_differences(stored, expected)}"
+    return None
+
+
 def _eval_problem(i: int, entry: Any) -> str | None:
     if not isinstance(entry, dict):
         return f"evals[{i}] is not an object"
@@ -136,19 +149,14 @@ def record_problem(record: Any, spec: RunSpec, check_identity: bool = True) -> s
         return f"it is a JSON {type(record).__name__}, not a run record object"
     if record.get("run_id") != spec.run_id:
         return f"its run_id is {record.get('run_id')!r}, not {spec.run_id!r} (another run's)"
-    stored_spec = record.get("spec")
-    expected_spec = plain(spec.to_dict())
-    if not isinstance(stored_spec, dict):
-        return "it has no spec"
-    if stored_spec != expected_spec:
-        return f"its spec differs: {_differences(stored_spec, expected_spec)}"
+    problem = _stored_differs(record, "spec", plain(spec.to_dict()), "it has no spec")
+    if problem:
+        return problem
     if check_identity:
-        identity = record.get("identity")
-        expected = plain(spec.identity())
-        if not isinstance(identity, dict):
-            return "it has no identity (agent parameters, record version)"
-        if identity != expected:
-            return f"its identity differs: {_differences(identity, expected)}"
+        missing = "it has no identity (agent parameters, record version)"
+        problem = _stored_differs(record, "identity", plain(spec.identity()), missing)
+        if problem:
+            return problem
     status = record.get("status")
     if status != "ok":
         err = record.get("error") if isinstance(record.get("error"), dict) else {}
