@@ -1,7 +1,16 @@
 """Shared test set-up: headless rendering, a non-interactive matplotlib backend, and
 reproducible property-based tests (hypothesis draws the same examples on every run)."""
 
+from __future__ import annotations
+
 import os
+from collections.abc import Iterator
+from typing import TYPE_CHECKING
+
+import pytest
+
+if TYPE_CHECKING:
+    from facl_nav.p2os.emulator import P2OSEmulator
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -13,3 +22,15 @@ except ImportError:  # pragma: no cover - hypothesis is in the dev extra
 else:
     settings.register_profile("facl_nav", derandomize=True, deadline=None)
     settings.load_profile("facl_nav")
+
+
+@pytest.fixture
+def emulator() -> Iterator[P2OSEmulator]:
+    """A P2OS emulator of the open field, the robot at (5, 5) facing +x, listening on a free
+    TCP port of 127.0.0.1 (a test module may define its own ``emulator`` instead)."""
+    from facl_nav.p2os.emulator import P2OSEmulator, RobotModel
+
+    emu = P2OSEmulator(RobotModel("open_field", start=(5.0, 5.0, 0.0)))
+    emu.listen("127.0.0.1", 0)
+    with emu:
+        yield emu

@@ -19,10 +19,11 @@ import subprocess
 import sys
 import textwrap
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from helpers import wait_until
 
 from facl_nav.cli import main
 from facl_nav.envs.scenarios import ScenarioError
@@ -32,15 +33,6 @@ from facl_nav.p2os.link import P2OSConnectionError, P2OSLink, P2OSTimeoutError
 from facl_nav.p2os.protocol import Command
 
 pytestmark = pytest.mark.timeout(60)
-
-
-def wait_until(predicate: Callable[[], bool], timeout: float = 3.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return False
 
 
 # ----------------------------------------------------------------------------- start-up
@@ -242,14 +234,6 @@ def test_p2os_sim_exits_with_a_message_when_serving_fails() -> None:
 
 
 # ----------------------------------------------------------------------------- one port
-
-
-@pytest.fixture
-def emulator() -> Iterator[P2OSEmulator]:
-    emu = P2OSEmulator(RobotModel("open_field", start=(5.0, 5.0, 0.0)))
-    emu.listen("127.0.0.1", 0)
-    with emu:
-        yield emu
 
 
 def test_a_second_tcp_client_is_refused_while_one_drives(emulator: P2OSEmulator) -> None:

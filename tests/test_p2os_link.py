@@ -9,9 +9,9 @@ import subprocess
 import sys
 import textwrap
 import time
-from collections.abc import Iterator
 
 import pytest
+from helpers import wait_until
 
 from facl_nav.p2os.codec import encode_command
 from facl_nav.p2os.emulator import Faults, P2OSEmulator, RobotModel
@@ -23,25 +23,8 @@ pytestmark = pytest.mark.timeout(60)
 STOP_SEQUENCE = [("STOP", None), ("VEL", 0), ("RVEL", 0), ("ENABLE", 0), ("CLOSE", None)]
 
 
-@pytest.fixture
-def emulator() -> Iterator[P2OSEmulator]:
-    emu = P2OSEmulator(RobotModel("open_field", start=(5.0, 5.0, 0.0)))
-    emu.listen("127.0.0.1", 0)
-    with emu:
-        yield emu
-
-
 def non_pulse(model: RobotModel) -> list[tuple[str, object]]:
     return [c for c in model.commands() if c[0] != "PULSE"]
-
-
-def wait_until(predicate, timeout: float = 3.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def test_open_sends_the_handshake_bytes_and_close_the_stop_sequence(

@@ -32,6 +32,7 @@ from typing import Any
 
 import gymnasium as gym
 import pytest
+from helpers import wait_until
 
 import facl_nav  # noqa: F401 - registers the env ids
 from facl_nav.agents.facl import FACL
@@ -411,24 +412,15 @@ def test_the_watchdog_halts_a_robot_whose_run_was_killed(
     with emu:
         argv = run_argv(model_path, emu.url)
         pid = driver.ask({"op": "spawn", "argv": argv, "out": str(tmp_path / "k")})["pid"]
-        assert wait_for(lambda: emu.model.velocity[0] > 0.1, timeout=20)
+        assert wait_until(lambda: emu.model.velocity[0] > 0.1, timeout=20)
         os.kill(pid, signal.SIGKILL)
-        assert wait_for(lambda: driver.ask({"op": "poll", "pid": pid})["code"] is not None, 10)
+        assert wait_until(lambda: driver.ask({"op": "poll", "pid": pid})["code"] is not None, 10)
         killed = time.monotonic()
         assert emu.model.is_open and emu.model.velocity[0] > 0.1  # left open, driving
         assert ("CLOSE", None) not in received_packets(emu)[4:]  # no stop could be sent
-        assert wait_for(lambda: emu.model.watchdog_tripped, timeout=4.0)
+        assert wait_until(lambda: emu.model.watchdog_tripped, timeout=4.0)
         assert 1.5 < time.monotonic() - killed < 2.8  # 2 s after the last packet
-        assert wait_for(lambda: emu.model.velocity == (0.0, 0.0), timeout=3.0)  # decelerated
-
-
-def wait_for(predicate: Any, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
+        assert wait_until(lambda: emu.model.velocity == (0.0, 0.0), timeout=3.0)  # decelerated
 
 
 # ----------------------------------------------------------------------------- cold processes

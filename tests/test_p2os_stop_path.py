@@ -18,6 +18,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
+from helpers import wait_until
 
 import facl_nav  # noqa: F401 - registers the env ids
 from facl_nav.agents.facl import FACL
@@ -25,7 +26,7 @@ from facl_nav.cli import main
 from facl_nav.p2os import interrupts
 from facl_nav.p2os import link as link_mod
 from facl_nav.p2os.codec import Decoder, encode_command, parse_command
-from facl_nav.p2os.emulator import Faults, P2OSEmulator, RobotModel
+from facl_nav.p2os.emulator import Faults, P2OSEmulator
 from facl_nav.p2os.link import P2OSConnectionError, P2OSLink, StopReport
 from facl_nav.p2os.protocol import Command, command_name
 
@@ -42,23 +43,6 @@ def signal_dispositions() -> Iterator[None]:
     interrupts.reset()
     for s, h in before.items():
         signal.signal(s, h)
-
-
-@pytest.fixture
-def emulator() -> Iterator[P2OSEmulator]:
-    emu = P2OSEmulator(RobotModel("open_field", start=(5.0, 5.0, 0.0)))
-    emu.listen("127.0.0.1", 0)
-    with emu:
-        yield emu
-
-
-def wait_until(predicate: Callable[[], bool], timeout: float = 3.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return False
 
 
 def packets_after_open(emu: P2OSEmulator, connection: int = 1) -> list[str]:
