@@ -12,6 +12,8 @@ import pytest
 if TYPE_CHECKING:
     from facl_nav.p2os.emulator import P2OSEmulator
 
+pytest.register_assert_rewrite("helpers")  # its asserts explain themselves as the tests' do
+
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
 

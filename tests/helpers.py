@@ -3,8 +3,16 @@
 
 from __future__ import annotations
 
+import socket
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from facl_nav.p2os.codec import encode_command
+from facl_nav.p2os.protocol import Command
+
+if TYPE_CHECKING:
+    from facl_nav.p2os.emulator import P2OSEmulator
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float = 3.0, poll: float = 0.005) -> bool:
@@ -16,3 +24,15 @@ def wait_until(predicate: Callable[[], bool], timeout: float = 3.0, poll: float 
             return True
         time.sleep(poll)
     return False
+
+
+def abandon_open_robot(emulator: P2OSEmulator, pause: float) -> None:
+    """A raw TCP client opens the emulator's robot (SYNC0-2, OPEN, ``pause`` s after each)
+    and hangs up without CLOSE, as a crashed client would; the robot is left open."""
+    port = int(emulator.url.rsplit(":", 1)[1])
+    raw = socket.create_connection(("127.0.0.1", port), timeout=2)
+    for cmd in (Command.SYNC0, Command.SYNC1, Command.SYNC2, Command.OPEN):
+        raw.sendall(encode_command(cmd))
+        time.sleep(pause)
+    assert wait_until(lambda: emulator.model.is_open)
+    raw.close()

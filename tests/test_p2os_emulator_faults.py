@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from helpers import wait_until
+from helpers import abandon_open_robot, wait_until
 
 from facl_nav.cli import main
 from facl_nav.envs.scenarios import ScenarioError
@@ -268,13 +268,7 @@ def test_a_second_tcp_client_is_refused_while_one_drives(emulator: P2OSEmulator)
 def test_a_crashed_client_frees_the_port_at_once(emulator: P2OSEmulator) -> None:
     """A client that vanished without CLOSE is seen gone before a new one is judged, even
     when the new one connects immediately."""
-    port = int(emulator.url.rsplit(":", 1)[1])
-    raw = socket.create_connection(("127.0.0.1", port), timeout=2)
-    for cmd in (Command.SYNC0, Command.SYNC1, Command.SYNC2, Command.OPEN):
-        raw.sendall(encode_command(cmd))
-        time.sleep(0.02)
-    assert wait_until(lambda: emulator.model.is_open)
-    raw.close()
+    abandon_open_robot(emulator, pause=0.02)
     with P2OSLink(emulator.url) as link:  # no pause: the hang-up is noticed first
         assert link.recoveries == 1 and link.wait_sip().seq >= 1
     assert emulator.refused == 0

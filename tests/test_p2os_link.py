@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import textwrap
 import time
 
 import pytest
-from helpers import wait_until
+from helpers import abandon_open_robot, wait_until
 
 from facl_nav.p2os.codec import encode_command
 from facl_nav.p2os.emulator import Faults, P2OSEmulator, RobotModel
@@ -64,13 +63,7 @@ def test_open_sends_the_handshake_bytes_and_close_the_stop_sequence(
 
 def test_recovers_a_robot_left_open_by_a_dead_client(emulator: P2OSEmulator) -> None:
     # A first client opens the robot and vanishes without CLOSE (a crash).
-    port = int(emulator.url.rsplit(":", 1)[1])
-    raw = socket.create_connection(("127.0.0.1", port), timeout=2)
-    for cmd in (Command.SYNC0, Command.SYNC1, Command.SYNC2, Command.OPEN):
-        raw.sendall(encode_command(cmd))
-        time.sleep(0.05)
-    assert wait_until(lambda: emulator.model.is_open)
-    raw.close()
+    abandon_open_robot(emulator, pause=0.05)
     time.sleep(0.25)  # SIPs keep streaming into the next connection
     with P2OSLink(emulator.url) as link:
         assert link.recoveries == 1
