@@ -5,17 +5,21 @@ GoalSeeking-v1 (20,000 steps) and ObstacleAvoidance-v1 (50,000 steps) with their
 each fused rule's qualities start as ``scale * (0.7 * A + 0.3 * G)``, A and G the
 elementary agents' qualities (each rule's row scaled to [-1, 1], goal seeking's maximised
 over its translations) interpolated at the fused rule's peaks; then FusedNavigation-v1
-learns for the rest of a 300,000-step budget. Evaluated greedy on 50 held-out maps.
+learns for the rest of a 300,000-step budget. Evaluated greedy on 100 held-out maps.
 Not part of any preset (RESULTS.md, issue 12: "leads").
 
 Usage::
 
-    python benchmarks/screens/fused_reuse_screen.py [SCALE] [WORKERS]
+    python benchmarks/screens/fused_reuse_screen.py [SCALE] [WORKERS] [TASK_OPTIONS_JSON]
+
+TASK_OPTIONS_JSON: task options of the fused training env, e.g. '{"side_tie_m": 0.05}'
+(an option screened and removed; the default {} is the v1 task).
 """
 
 from __future__ import annotations
 
 import itertools
+import json
 import sys
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -52,16 +56,19 @@ def composed_start(fused: FACL, goal: FACL, avoid: FACL, scale: float) -> None:
         fused.arrays.q[i] = scale * (0.7 * va + 0.3 * vg)
 
 
+KW = json.loads(sys.argv[3]) if len(sys.argv) > 3 else {}
+
+
 def one(seed: int, scale: float = 5.0, goal_steps: int = 20_000, avoid_steps: int = 50_000,
         total: int = 300_000) -> tuple[int, float, float, float]:  # fmt: skip
     warnings.filterwarnings("ignore", message=".*is out of date.*")
     goal = FACL(gym.make("facl_nav/GoalSeeking-v1"), seed=seed).learn(goal_steps)
     avoid = FACL(gym.make("facl_nav/ObstacleAvoidance-v1"), seed=seed).learn(avoid_steps)
-    fused = FACL(gym.make("facl_nav/FusedNavigation-v1"), seed=seed)
+    fused = FACL(gym.make("facl_nav/FusedNavigation-v1", **KW), seed=seed)
     composed_start(fused, goal, avoid, scale)
     fused.learn(total - goal_steps - avoid_steps)
-    envs = [gym.make("facl_nav/FusedNavigation-v1") for _ in range(50)]
-    seeds = list(range(100_000, 100_050))
+    envs = [gym.make("facl_nav/FusedNavigation-v1") for _ in range(100)]
+    seeds = list(range(100_000, 100_100))
     policy = lambda b: fused.predict(b, deterministic=True)[0]  # noqa: E731
     m = summarize(run_episodes(envs, policy, seeds, True), True)
     return seed, scale, m["success_rate"], m["collision_rate"]
