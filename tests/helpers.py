@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import socket
+import subprocess
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -36,3 +37,10 @@ def abandon_open_robot(emulator: P2OSEmulator, pause: float) -> None:
         time.sleep(pause)
     assert wait_until(lambda: emulator.model.is_open)
     raw.close()
+
+
+def kill_if_running(proc: subprocess.Popen) -> None:
+    """Kill ``proc`` and wait for it, unless it has ended (for a ``finally:``)."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()

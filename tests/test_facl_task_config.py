@@ -13,6 +13,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import kill_if_running
 
 import facl_nav  # noqa: F401 - registers the env ids
 from facl_nav.agents.facl import FACL, FORMAT_VERSION, FACLFileError
@@ -165,9 +166,7 @@ def tcp_sim() -> Iterator[str]:
         try:
             proc.wait(timeout=10)
         finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+            kill_if_running(proc)
 
 
 @pytest.mark.timeout(90)

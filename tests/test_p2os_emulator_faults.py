@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from helpers import abandon_open_robot, wait_until
+from helpers import abandon_open_robot, kill_if_running, wait_until
 
 from facl_nav.cli import main
 from facl_nav.envs.scenarios import ScenarioError
@@ -221,9 +221,7 @@ def test_p2os_sim_exits_with_a_message_when_serving_fails() -> None:
     try:
         out, err = proc.communicate(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        kill_if_running(proc)
     assert out.startswith("P2OS emulator listening on socket://127.0.0.1:")
     assert proc.returncode == 1, err
     assert (

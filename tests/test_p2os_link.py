@@ -10,7 +10,7 @@ import textwrap
 import time
 
 import pytest
-from helpers import abandon_open_robot, wait_until
+from helpers import abandon_open_robot, kill_if_running, wait_until
 
 from facl_nav.p2os.codec import encode_command
 from facl_nav.p2os.emulator import Faults, P2OSEmulator, RobotModel
@@ -227,9 +227,7 @@ def test_signal_stops_the_robot(emulator: P2OSEmulator, sig: int) -> None:
         os.kill(proc.pid, sig)
         proc.wait(timeout=10)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        kill_if_running(proc)
     assert proc.returncode != 0
     assert non_pulse(emulator.model)[-5:] == STOP_SEQUENCE
     assert not emulator.model.is_open and emulator.model.setpoint == (0.0, 0.0)

@@ -32,7 +32,7 @@ from typing import Any
 
 import gymnasium as gym
 import pytest
-from helpers import wait_until
+from helpers import kill_if_running, wait_until
 
 import facl_nav  # noqa: F401 - registers the env ids
 from facl_nav.agents.facl import FACL
@@ -452,9 +452,7 @@ def test_cold_facl_nav_run_with_sighup_ignored_then_sigquit(model_path: Path) ->
             t1 = time.monotonic_ns()
             out, err = proc.communicate(timeout=20)
         finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+            kill_if_running(proc)
         time.sleep(0.05)
         t = Trial([(HUP, 0), (QUIT, 200)], emu=emu, code=proc.returncode, stdout=out)
         t.stderr, t.sent_ns = err, [t0, t1]
@@ -509,9 +507,7 @@ def test_a_plain_link_program_stops_on_sighup_and_sigquit(
             os.kill(proc.pid, sig)
             out, err = proc.communicate(timeout=20)
         finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+            kill_if_running(proc)
         time.sleep(0.05)
         packets = received_packets(emu)
     assert proc.returncode == code, err
