@@ -304,3 +304,25 @@ def test_human_rendering_headless():
     human.close()
     assert not pygame.display.get_init() and human.unwrapped._renderer is None
     twin.close()
+
+
+def test_an_episode_after_a_collision_is_the_episode_of_a_fresh_env() -> None:
+    """A reset after a collision leaves no contact behind (pymunk keeps the last one, and
+    its push, for the next step): the seeded episode is the one a fresh env gives."""
+
+    def drive(env: gym.Env, seed: int, steps: int) -> tuple[np.ndarray, dict]:
+        env.reset(seed=seed)
+        poses, info = [], {}
+        for _ in range(steps):
+            _, _, terminated, truncated, info = env.step(np.array([0.0, 1.0], np.float32))
+            poses.append(info["pose"].copy())
+            if terminated or truncated:
+                break
+        return np.array(poses), info
+
+    env = gym.make("facl_nav/GoalSeeking-v1")
+    _, info = drive(env, 0, 1000)  # straight ahead at full speed until the wall
+    assert info["collision"]
+    after_collision, _ = drive(env, 123, 40)
+    fresh, _ = drive(gym.make("facl_nav/GoalSeeking-v1"), 123, 40)
+    assert np.array_equal(after_collision, fresh)

@@ -259,7 +259,11 @@ class World:
         self.space.reindex_shapes_for_body(self.body)
 
     def set_pose(self, x: float, y: float, theta: float) -> None:
-        """Place the robot at rest at (x, y) (m) with heading theta (rad)."""
+        """Place the robot at rest at (x, y) (m) with heading theta (rad), with no contact
+        left from before (:meth:`_Sim.release_contacts`): a robot placed after a collision
+        moves as a fresh one does, so an episode never depends on the one before it."""
+        self._sim.release_contacts()
+        self.body = self._sim.body
         _place(self.body, float(x), float(y), float(theta))
         self.space.reindex_shapes_for_body(self.body)
 
