@@ -135,9 +135,16 @@ def parse_command(body: bytes) -> CommandPacket:
         magnitude = rest[1] | (rest[2] << 8)
         return CommandPacket(command, magnitude if kind == ARG_INT else -magnitude)
     if kind == ARG_STR:
-        if len(rest) < 2 or len(rest) != 2 + rest[1]:
+        # Three forms in use: a length byte then the bytes (P2OS), the same followed by a
+        # NUL (ARIA), and the bytes alone, NUL-terminated or not.
+        data = bytes(rest[1:])
+        if data and data[0] == len(data) - 1:
+            return CommandPacket(command, data[1:])
+        if len(data) >= 2 and data[0] == len(data) - 2 and data[-1] == 0:
+            return CommandPacket(command, data[1:-1])
+        if data and 0 < data[0] < 0x20:
             raise ProtocolError(f"command {command}: string argument length does not match")
-        return CommandPacket(command, bytes(rest[2:]))
+        return CommandPacket(command, data.rstrip(b"\x00"))
     raise ProtocolError(
         f"command {command}: unknown argument type 0x{kind:02X} "
         f"(allowed: 0x{ARG_INT:02X}, 0x{ARG_NINT:02X}, 0x{ARG_STR:02X})"

@@ -203,6 +203,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="robot subclass sent in SYNC2 (selects the conversion factors)",
     )
     sim.add_argument(
+        "--firmware",
+        choices=("p2os", "arcos"),
+        default=None,
+        help="firmware to play: SIP and CONFIG layouts, command table "
+        "(default: the subclass's, P2 robots p2os, P3 robots arcos)",
+    )
+    sim.add_argument(
         "--sonars-per-sip", type=int, default=4, help="sonars fired per 100 ms cycle (0..8)"
     )
     sim.add_argument("--sonar-noise", type=float, default=0.0, help="sonar noise std (m, >= 0)")
@@ -298,6 +305,7 @@ def _sim_model(args: argparse.Namespace) -> Any:
             start=tuple(args.start) if args.start else None,
             name=args.name,
             subclass=args.subclass,
+            firmware=args.firmware,
             sonars_per_sip=args.sonars_per_sip,
             sonar_noise_std=args.sonar_noise,
             faults=Faults(

@@ -41,6 +41,7 @@ import numbers
 import os
 import select
 import socket
+import struct
 import threading
 import time
 import tty
@@ -56,10 +57,22 @@ from facl_nav.envs.scenarios import START_CLEARANCE, Scenario, ScenarioError, ge
 from facl_nav.envs.world import World
 from facl_nav.p2os.codec import CommandPacket, Decoder, ProtocolError, encode_packet, parse_command
 from facl_nav.p2os.params import DEFAULT_SUBCLASS, RobotParams, params_for
-from facl_nav.p2os.protocol import SIP_CYCLE_S, WATCHDOG_S, Command, command_name
+from facl_nav.p2os.protocol import (
+    ENCODER_PACKET,
+    IO_PACKET,
+    SIP_CYCLE_S,
+    VEL2_DIVISOR_MM_S,
+    WATCHDOG_S,
+    Command,
+    command_name,
+)
 from facl_nav.p2os.sip import (
+    ARCOS,
+    FIRMWARES,
     HEADING_UNITS,
+    P2OS,
     RobotIdentity,
+    encode_arcos_tail,
     encode_config,
     encode_standard_sip,
     encode_sync2,
@@ -70,6 +83,16 @@ log = logging.getLogger(__name__)
 
 #: Battery voltage the emulated robot reports (V).
 BATTERY_V = 12.5
+#: Analog inputs the IO packet reports (all read 0).
+IO_ANALOG_INPUTS = 8
+
+
+def default_firmware(subclass: str) -> str:
+    """The firmware a subclass ships with: P3 (and AmigoBot) robots ARCOS, P2 robots P2OS."""
+    key = subclass.strip().lower()
+    return ARCOS if key.startswith(("p3", "amigo")) else P2OS
+
+
 #: Raw chunks of received bytes kept in :attr:`P2OSEmulator.received`.
 RECEIVED_LOG_CHUNKS = 200_000
 
@@ -139,6 +162,8 @@ class RobotModel:
         start: the start pose (x m, y m, theta rad); default the scenario's start.
         name: the robot name sent in the SYNC2 echo.
         subclass: the SYNC2 subclass; selects the conversion factors.
+        firmware: ``"p2os"`` or ``"arcos"``: the SIP and CONFIG layouts and the command
+            table; default :func:`default_firmware` of the subclass.
         sonars_per_sip: sonars fired per 100 ms cycle (round robin; 8 = the whole ring).
         sonar_noise_std: Gaussian range noise (m).
         faults: the faults to inject.
@@ -159,6 +184,7 @@ class RobotModel:
         *,
         name: str = "facl-nav-emulator",
         subclass: str = DEFAULT_SUBCLASS,
+        firmware: str | None = None,
         sonars_per_sip: int = 4,
         sonar_noise_std: float = 0.0,
         faults: Faults | None = None,
@@ -175,6 +201,13 @@ class RobotModel:
                 "sonar_noise_std",
                 f"sonar_noise_std must be a finite number >= 0 (m), got {sonar_noise_std!r}",
             )
+        if firmware is None and isinstance(subclass, str):
+            firmware = default_firmware(subclass)
+        if firmware not in FIRMWARES:
+            raise EmulatorArgumentError(
+                "firmware", f"firmware must be one of {', '.join(FIRMWARES)}, got {firmware!r}"
+            )
+        self.firmware: str = firmware
         self.scenario = get_scenario(scenario)
         pose = _checked_start(self.scenario, start)
         self.world = World(
@@ -196,7 +229,14 @@ class RobotModel:
         self.enabled = False
         self.sonar_on = True
         self.setpoint = (0.0, 0.0)  # (m/s, rad/s)
-        self.velocity = (0.0, 0.0)  # actual (m/s, rad/s)
+        self.velocity = (0.0, 0.0)  # driven by the motors (m/s, rad/s)
+        #: What the body did in the last cycle (m/s, rad/s): 0 when pushing a wall.
+        self.measured = (0.0, 0.0)
+        #: Wheel travel since power-on (mm), the encoders' source.
+        self.wheel_mm = [0.0, 0.0]
+        self.encoder_stream = False
+        self.io_stream = False
+        self.digout = 0
         self.max_trans = pioneer.MAX_TRANS_VEL_MM_S / 1000.0
         self.max_rot = math.radians(pioneer.MAX_ROT_VEL_DEG_S)
         self.last_packet = time.monotonic()
@@ -241,16 +281,16 @@ class RobotModel:
         """Bytes from the client: decode and act on every complete packet."""
         t = time.monotonic() if now is None else now
         for body in self.decoder.feed(data):
+            self.last_packet = t  # any framed packet is traffic, even one refused below
+            if self.watchdog_tripped:
+                log.info("emulator: watchdog reset by a client packet")
+                self.watchdog_tripped = False
             try:
                 packet = parse_command(body)
             except ProtocolError as exc:
                 self.bad_packets += 1
                 log.debug("emulator: bad packet: %s", exc)
                 continue
-            self.last_packet = t
-            if self.watchdog_tripped:
-                log.info("emulator: watchdog reset by a client packet")
-                self.watchdog_tripped = False
             self._command(packet, t)
 
     def _command(self, p: CommandPacket, t: float) -> None:
@@ -286,6 +326,7 @@ class RobotModel:
             self.enabled = False
             self.setpoint = (0.0, 0.0)
             self.velocity = (0.0, 0.0)
+            self.encoder_stream = self.io_stream = False
         elif cmd == Command.ENABLE:
             self.enabled = value != 0
         elif cmd == Command.SETO:
@@ -296,6 +337,21 @@ class RobotModel:
         elif cmd == Command.RVEL:
             w = max(-self.max_rot, min(self.max_rot, math.radians(value)))
             self.setpoint = (self.setpoint[0], w)
+        elif cmd == Command.VEL2:
+            raw = value & 0xFFFF
+            left, right = ((raw >> 8) ^ 0x80) - 0x80, ((raw & 0xFF) ^ 0x80) - 0x80
+            left_mm, right_mm = left * VEL2_DIVISOR_MM_S, right * VEL2_DIVISOR_MM_S
+            v = max(-self.max_trans, min(self.max_trans, (left_mm + right_mm) / 2000.0))
+            w = (right_mm - left_mm) / 2.0 * self.params.diff_conv
+            self.setpoint = (v, max(-self.max_rot, min(self.max_rot, w)))
+        elif cmd == Command.ENCODER:
+            self.encoder_stream = value >= 2
+            if value >= 1:
+                self.outbox.append(encode_packet(self.encoder_body()))
+        elif cmd == Command.IOREQUEST:
+            self.io_stream = value >= 2
+            if value >= 1:
+                self.outbox.append(encode_packet(self.io_body()))
         elif cmd == Command.STOP:
             self.setpoint = (0.0, 0.0)
         elif cmd == Command.E_STOP:
@@ -313,32 +369,75 @@ class RobotModel:
         elif cmd in (Command.SETA, Command.SETRA, Command.BUMPSTALL):
             pass  # accepted; the emulator keeps the pioneer acceleration limits
         else:
+            # As the firmware does with a command it does not run: ignored, no answer.
             log.debug("emulator: command %s is not emulated", command_name(cmd))
 
-    def _config_body(self) -> bytes:
-        return encode_config(
-            {
-                "robot_type": self.robot_class,
-                "subtype": self.identity.subclass,
-                "serial_number": "EMU-0001",
-                "four_motors": 0,
-                "rot_vel_top": int(pioneer.MAX_ROT_VEL_DEG_S),
-                "trans_vel_top": int(pioneer.MAX_TRANS_VEL_MM_S),
-                "rot_accel_top": int(math.degrees(pioneer.ROT_ACCEL)),
-                "trans_accel_top": int(pioneer.TRANS_ACCEL * 1000),
-                "pwm_max": 1000,
-                "name": self.identity.name,
-                "sip_cycle_ms": int(SIP_CYCLE_S * 1000),
-                "host_baud": 0,
-                "aux_baud": 0,
-                "gripper": 0,
-                "front_sonar": 1,
-                "rear_sonar": 0,
-                "low_battery_decivolts": 110,
-                "rev_count": 16570,
-                "watchdog_ms": int(WATCHDOG_S * 1000),
-            }
+    def encoder_body(self) -> bytes:
+        """The ENCODER packet (0x90): left and right wheel ticks, S4 each."""
+        ticks = [int(round(mm / self.params.dist_conv)) for mm in self.wheel_mm]
+        wrapped = [((t + 2**31) % 2**32) - 2**31 for t in ticks]
+        return struct.pack("<Bii", ENCODER_PACKET, *wrapped)
+
+    def io_body(self) -> bytes:
+        """The IO packet (0xF0): 1 digital input byte, 1 digital output byte, 8 analogs."""
+        return (
+            struct.pack("<BBBBB", IO_PACKET, 1, 0, 1, self.digout & 0xFF)
+            + struct.pack("<B", IO_ANALOG_INPUTS)
+            + b"\x00\x00" * IO_ANALOG_INPUTS
         )
+
+    def _config_body(self) -> bytes:
+        values: dict[str, int | str] = {
+            "robot_type": self.robot_class,
+            "subtype": self.identity.subclass,
+            "serial_number": "EMU-0001",
+            "four_motors": 0,
+            "rot_vel_top": int(pioneer.MAX_ROT_VEL_DEG_S),
+            "trans_vel_top": int(pioneer.MAX_TRANS_VEL_MM_S),
+            "rot_accel_top": int(math.degrees(pioneer.ROT_ACCEL)),
+            "trans_accel_top": int(pioneer.TRANS_ACCEL * 1000),
+            "pwm_max": 1000,
+            "name": self.identity.name,
+            "sip_cycle_ms": int(SIP_CYCLE_S * 1000),
+            "host_baud": 0,
+            "aux_baud": 0,
+            "gripper": 0,
+            "front_sonar": 1,
+            "rear_sonar": 0,
+            "low_battery_decivolts": 110,
+            "rev_count": 16570,
+            "watchdog_ms": int(WATCHDOG_S * 1000),
+        }
+        if self.firmware == ARCOS:
+            values.update(
+                {
+                    "normal_motor_packets": 0,
+                    "stall_val": 255,
+                    "stall_count": 0,
+                    "joy_vel": 300,
+                    "joy_rot_vel": 50,
+                    "rot_vel_max": int(math.degrees(self.max_rot)),
+                    "trans_vel_max": int(self.max_trans * 1000),
+                    "rot_accel": int(math.degrees(pioneer.ROT_ACCEL)),
+                    "rot_decel": int(math.degrees(pioneer.ROT_ACCEL)),
+                    "rot_kp": 40,
+                    "rot_kv": 20,
+                    "rot_ki": 0,
+                    "trans_accel": int(pioneer.TRANS_ACCEL * 1000),
+                    "trans_decel": int(pioneer.TRANS_ACCEL * 1000),
+                    "trans_kp": 40,
+                    "trans_kv": 20,
+                    "trans_ki": 0,
+                    "front_bumps": 5,
+                    "rear_bumps": 5,
+                    "charger": 0,
+                    "sonar_cycle": 40,
+                    "reset_baud": 0,
+                    "gyro_type": 0,
+                    "drift_factor": 0,
+                }
+            )
+        return encode_config(values)
 
     # ------------------------------------------------------------------ the 100 ms cycle
 
@@ -354,9 +453,28 @@ class RobotModel:
         w = _approach(self.velocity[1], target[1], pioneer.ROT_ACCEL * dt)
         self.velocity = (v, w)
         if v or w:
+            x0, y0, th0 = self.world.pose
             self.world.step(v, w, dt)
+            x1, y1, th1 = self.world.pose
+            forward = ((x1 - x0) * math.cos(th0) + (y1 - y0) * math.sin(th0)) / dt
+            self.measured = (forward, wrap_angle(th1 - th0) / dt)
+        else:
+            self.measured = (0.0, 0.0)
+        left_mm, right_mm = self._wheel_mm_s()
+        self.wheel_mm[0] += left_mm * dt
+        self.wheel_mm[1] += right_mm * dt
         if self.is_open:
             self._send_sip()
+            if self.encoder_stream:
+                self.outbox.append(encode_packet(self.encoder_body()))
+            if self.io_stream:
+                self.outbox.append(encode_packet(self.io_body()))
+
+    def _wheel_mm_s(self) -> tuple[float, float]:
+        """Left and right wheel speeds (mm/s) of what the body did (0 against a wall)."""
+        v, w = self.measured
+        half_diff_mm = w / self.params.diff_conv  # (right - left) / 2 in mm/s
+        return v * 1000.0 - half_diff_mm, v * 1000.0 + half_diff_mm
 
     def odometry_pose(self) -> tuple[float, float, float]:
         """The pose (x m, y m, theta rad) relative to the odometry origin (power-on or SETO)."""
@@ -371,8 +489,7 @@ class RobotModel:
         p = self.params
         x, y, th = self.odometry_pose()
         v, w = self.velocity
-        v_mm = v * 1000.0
-        half_diff_mm = w / p.diff_conv  # (right - left) / 2 in mm/s
+        left_mm, right_mm = self._wheel_mm_s()
         collision = self.world.in_collision()
         stall = 0
         if collision:
@@ -387,19 +504,29 @@ class RobotModel:
                 self._sonar_next = (i + 1) % pioneer.NUM_SONARS
                 sonar.append((i, min(0xFFFF, int(round(ranges[i] * 1000.0 / p.range_conv)))))
         th_raw = int(round(th / p.angle_conv)) % HEADING_UNITS
+        extra = struct.pack("<HBBB", 0, 0, 0, self.digout & 0xFF)
+        if self.firmware == ARCOS:
+            extra += encode_arcos_tail(
+                battery_decivolts=int(round(BATTERY_V * 10)),
+                charge_state=0,
+                rot_vel_decideg=int(round(math.degrees(self.measured[1]) * 10)),
+                fault_flags=0,
+                uc_time_us=int(time.monotonic() * 1e6),
+            )
         return encode_standard_sip(
             moving=bool(v or w),
             x_raw=int(round(x * 1000.0 / p.dist_conv)),
             y_raw=int(round(y * 1000.0 / p.dist_conv)),
             th_raw=th_raw,
-            left_vel_raw=int(round((v_mm - half_diff_mm) / p.vel_conv)),
-            right_vel_raw=int(round((v_mm + half_diff_mm) / p.vel_conv)),
+            left_vel_raw=int(round(left_mm / p.vel_conv)),
+            right_vel_raw=int(round(right_mm / p.vel_conv)),
             battery_decivolts=int(round(BATTERY_V * 10)),
             stall_bumpers=stall,
             control_raw=th_raw,
             flags=(0x0001 if self.enabled else 0) | (0x0002 if self.sonar_on else 0),
             compass_raw=0,
             sonar=sonar,
+            extra=extra,
         )
 
     def _send_sip(self) -> None:

@@ -50,11 +50,13 @@ class Command(IntEnum):
     HEAD = 12
     DHEAD = 13
     CONFIG = 18
+    ENCODER = 19
     RVEL = 21
     SETRA = 23
     SONAR = 28
     STOP = 29
     VEL2 = 32
+    IOREQUEST = 40
     BUMPSTALL = 44
     E_STOP = 55
 
@@ -76,11 +78,13 @@ COMMAND_NAMES: dict[int, str] = {
     12: "HEAD",
     13: "DHEAD",
     18: "CONFIG",
+    19: "ENCODER",
     21: "RVEL",
     23: "SETRA",
     28: "SONAR",
     29: "STOP",
     32: "VEL2",
+    40: "IOREQUEST",
     44: "BUMPSTALL",
     55: "E_STOP",
 }
@@ -91,6 +95,12 @@ SIP_MOVING = 0x33
 STANDARD_SIP_TYPES = frozenset({SIP_STOPPED, SIP_MOVING})
 #: Configuration packet type (the answer to CONFIG).
 CONFIG_PACKET = 0x20
+#: Encoder packet type (the answer to ENCODER): left S4, right S4 ticks.
+ENCODER_PACKET = 0x90
+#: IO packet type (the answer to IOREQUEST): digital in, digital out, analog in.
+IO_PACKET = 0xF0
+#: VEL2's default divisor: each wheel's signed byte is this many mm/s.
+VEL2_DIVISOR_MM_S = 20
 
 #: The robot's SIP cycle (s); equal to ``pioneer.CONTROL_PERIOD`` by design.
 SIP_CYCLE_S = 0.1

@@ -15,7 +15,12 @@ Offsets of the standard SIP, counted from the ``FA`` byte (body offset = offset 
     19-20  FLAGS: bit 0 motors enabled, bits 1-4 sonar arrays on
     21     COMPASS, 2 degree units
     22     SONAR COUNT n, then n x (index byte, uint16 range in RangeConv mm units)
-    ...    gripper, analog port, analog, digital in, digital out (optional), checksum
+    ...    gripper/analog port U2, analog U1, digital in U1, digital out U1 (P2OS ends here)
+    ...    ARCOS tail: BATTERYX10 U2, CHARGESTATE U1, ROTVEL S2 (0.1 deg/s), FAULTFLAGS U2,
+           LATVEL S2, TEMPERATURE S1, STATEOFCHARGE S1, uC time U4, FLAGS3 U4
+
+Which firmware sent a SIP is read from its length (:func:`sip_firmware`), as ARIA does: it
+reads each optional field only if bytes remain.
 
 A SIP carries only the sonars read since the previous one: :class:`SonarBank` keeps the last
 value of each sonar with its age. :class:`Odometry` unwraps the 15-bit positions.
@@ -60,6 +65,119 @@ def _int16(lo: int, hi: int) -> int:
     return v - 0x10000 if v & 0x8000 else v
 
 
+#: Firmware family names.
+P2OS = "p2os"
+ARCOS = "arcos"
+FIRMWARES = (P2OS, ARCOS)
+#: Bytes of the P2OS IO block after the sonar readings (gripper/anport U2, analog,
+#: digin, digout U1).
+IO_BYTES = 5
+#: Struct layout of the ARCOS tail after the IO block, and its shortest accepted prefix
+#: (through FAULTFLAGS: BATTERYX10, CHARGESTATE, ROTVEL, FAULTFLAGS).
+_ARCOS_TAIL = "<HBhHhbbII"
+ARCOS_TAIL_BYTES = struct.calcsize(_ARCOS_TAIL)
+_ARCOS_TAIL_MIN = struct.calcsize("<HBhH")
+
+
+@dataclass(frozen=True)
+class SIPIO:
+    """The IO block that ends a P2OS SIP (raw bytes as the robot sends them)."""
+
+    gripper_anport: int
+    analog: int
+    digin: int
+    digout: int
+
+
+@dataclass(frozen=True)
+class ArcosTail:
+    """The fields ARCOS appends to the standard SIP (SI units; raw where no unit applies).
+
+    Attributes:
+        battery_v: BATTERYX10 / 10 (V).
+        charge_state: CHARGESTATE (0 not charging, 1 bulk, 2 overcharge, 3 float, 4 balance).
+        rot_vel: ROTVEL (rad/s; the robot sends 0.1 deg/s).
+        fault_flags: FAULTFLAGS.
+        lat_vel: LATVEL (m/s), 0 if absent.
+        temperature: TEMPERATURE (deg C; -128: no sensor), None if absent.
+        state_of_charge: STATEOFCHARGE (%), None if absent.
+        uc_time_us: microcontroller time (us), None if absent.
+        flags3: FLAGS3, None if absent.
+    """
+
+    battery_v: float
+    charge_state: int
+    rot_vel: float
+    fault_flags: int
+    lat_vel: float = 0.0
+    temperature: int | None = None
+    state_of_charge: int | None = None
+    uc_time_us: int | None = None
+    flags3: int | None = None
+
+
+def parse_arcos_tail(data: bytes) -> ArcosTail | None:
+    """Decode the bytes after the IO block; None if too short to be an ARCOS tail."""
+    if len(data) < _ARCOS_TAIL_MIN:
+        return None
+    raw = bytes(data[:ARCOS_TAIL_BYTES]).ljust(ARCOS_TAIL_BYTES, b"\x00")
+    bx10, charge, rot, faults, lat, temp, soc, uc, f3 = struct.unpack(_ARCOS_TAIL, raw)
+    n = len(data)
+    return ArcosTail(
+        battery_v=bx10 / 10.0,
+        charge_state=charge,
+        rot_vel=math.radians(rot / 10.0),
+        fault_flags=faults,
+        lat_vel=lat / 1000.0 if n >= 9 else 0.0,
+        temperature=temp if n >= 10 else None,
+        state_of_charge=soc if n >= 11 else None,
+        uc_time_us=uc if n >= 15 else None,
+        flags3=f3 if n >= 19 else None,
+    )
+
+
+def encode_arcos_tail(
+    *,
+    battery_decivolts: int,
+    charge_state: int = 0,
+    rot_vel_decideg: int = 0,
+    fault_flags: int = 0,
+    lat_vel_mm: int = 0,
+    temperature: int = -128,
+    state_of_charge: int = 0,
+    uc_time_us: int = 0,
+    flags3: int = 0,
+) -> bytes:
+    """The ARCOS tail bytes (raw units), to follow the IO block of a standard SIP.
+
+    Raises:
+        ProtocolError: if a value does not fit its field.
+    """
+    try:
+        return struct.pack(
+            _ARCOS_TAIL,
+            battery_decivolts,
+            charge_state,
+            rot_vel_decideg,
+            fault_flags,
+            lat_vel_mm,
+            temperature,
+            state_of_charge,
+            uc_time_us & 0xFFFFFFFF,
+            flags3,
+        )
+    except struct.error as exc:
+        raise ProtocolError(f"ARCOS SIP field out of range: {exc}") from exc
+
+
+def sip_firmware(body: bytes) -> str:
+    """The firmware family a standard SIP body comes from, read from its length."""
+    if len(body) < _SIP_FIXED:
+        return P2OS
+    end = _SIP_FIXED + _SONAR_PAIR * body[19] + IO_BYTES
+    return ARCOS if len(body) - end >= _ARCOS_TAIL_MIN else P2OS
+
+
 @dataclass(frozen=True)
 class StandardSIP:
     """One standard SIP, raw fields and SI values (m, rad, s, V).
@@ -83,6 +201,13 @@ class StandardSIP:
     trans_vel: float
     rot_vel: float
     extra: bytes = b""
+    io: SIPIO | None = None
+    arcos: ArcosTail | None = None
+
+    @property
+    def firmware(self) -> str:
+        """``"arcos"`` if the SIP carries the ARCOS tail, else ``"p2os"``."""
+        return ARCOS if self.arcos is not None else P2OS
 
     @property
     def left_stalled(self) -> bool:
@@ -159,6 +284,16 @@ def parse_standard_sip(body: bytes, params: RobotParams) -> StandardSIP:
     for i in range(n):
         k = _SIP_FIXED + _SONAR_PAIR * i
         sonar.append((b[k], (b[k + 1] | (b[k + 2] << 8)) * params.range_conv / 1000.0))
+    io = None
+    arcos = None
+    if len(b) >= end + IO_BYTES:
+        ga, analog, digin, digout = struct.unpack_from("<HBBB", b, end)
+        io = SIPIO(ga, analog, digin, digout)
+        arcos = parse_arcos_tail(b[end + IO_BYTES :])
+    rot_vel = (right_mm - left_mm) / 2.0 * params.diff_conv
+    if arcos is not None:
+        battery_v = arcos.battery_v
+        rot_vel = arcos.rot_vel
     return StandardSIP(
         moving=b[0] == SIP_MOVING,
         x_raw=x_raw,
@@ -174,8 +309,10 @@ def parse_standard_sip(body: bytes, params: RobotParams) -> StandardSIP:
         compass_deg=compass,
         sonar=tuple(sonar),
         trans_vel=(left_mm + right_mm) / 2000.0,
-        rot_vel=(right_mm - left_mm) / 2.0 * params.diff_conv,
+        rot_vel=rot_vel,
         extra=bytes(b[end:]),
+        io=io,
+        arcos=arcos,
     )
 
 
