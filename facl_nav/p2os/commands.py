@@ -334,6 +334,12 @@ def _cmd_p2os_sim(args: argparse.Namespace) -> int:
     if model is None:
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    logging.getLogger(__name__).info(
+        "emulating a %s robot (%s) with %s firmware",
+        model.identity.subclass,
+        model.identity.name,
+        model.firmware.upper(),
+    )
     emu = P2OSEmulator(model)
     try:
         if args.pty:

@@ -216,6 +216,8 @@ class RobotModel:
         self.world.set_pose(*pose)
         self.identity = RobotIdentity(name, self.robot_class, subclass)
         self.params: RobotParams = params_for(subclass)
+        self.max_trans = pioneer.MAX_TRANS_VEL_MM_S / 1000.0
+        self.max_rot = math.radians(pioneer.MAX_ROT_VEL_DEG_S)
         self._check_name()
         self.sonars_per_sip = int(sonars_per_sip)
         self.faults = faults or Faults()
@@ -237,8 +239,6 @@ class RobotModel:
         self.encoder_stream = False
         self.io_stream = False
         self.digout = 0
-        self.max_trans = pioneer.MAX_TRANS_VEL_MM_S / 1000.0
-        self.max_rot = math.radians(pioneer.MAX_ROT_VEL_DEG_S)
         self.last_packet = time.monotonic()
         self.watchdog_tripped = False
         self.sips_sent = 0

@@ -54,6 +54,9 @@ from facl_nav.p2os.protocol import (
     command_name,
 )
 from facl_nav.p2os.sip import (
+    ARCOS,
+    ARCOS_CONFIG_FIELD,
+    P2OS,
     ConfigPacket,
     Odometry,
     RobotIdentity,
@@ -314,6 +317,9 @@ class P2OSLink:
         self.identity: RobotIdentity | None = None
         self.params: RobotParams = params_for(None, params)
         self.config: ConfigPacket | None = None
+        #: The firmware family the robot speaks, ``"p2os"`` or ``"arcos"``, read from what
+        #: it sends (the SIP's ARCOS tail, CONFIG's ARCOS fields); None before the first SIP.
+        self.firmware: str | None = None
         #: How many times the handshake found the robot still open and closed it.
         self.recoveries = 0
         #: The last packets written, as (monotonic time, bytes); for diagnostics.
@@ -425,11 +431,12 @@ class P2OSLink:
                 ) from exc
             raise
         log.info(
-            "connected to %s: %s (%s %s)",
+            "connected to %s: %s (%s %s, %s)",
             self.port,
             self.identity.name,
             self.identity.robot_class,
             self.identity.subclass,
+            self.firmware or "firmware unknown",
         )
         return self
 
@@ -525,6 +532,10 @@ class P2OSLink:
             sip = parse_standard_sip(body, self.params)
             now = time.monotonic()
             with self._cond:
+                if sip.arcos is not None:
+                    self.firmware = ARCOS
+                elif self.firmware is None:
+                    self.firmware = P2OS
                 pose = self._odometry.update(sip)
                 self._sonar.update(sip.sonar, now)
                 self._seq += 1
@@ -541,6 +552,8 @@ class P2OSLink:
             config = parse_config(body)
             with self._cond:
                 self.config = config
+                if config.get(ARCOS_CONFIG_FIELD) is not None:
+                    self.firmware = ARCOS
                 self._cond.notify_all()
 
     def _keepalive_loop(self) -> None:

@@ -450,11 +450,20 @@ CONFIG_FIELDS: tuple[tuple[str, str], ...] = (
 )
 
 
+#: The first CONFIG field P2OS does not send: its presence says ARCOS.
+ARCOS_CONFIG_FIELD = "normal_motor_packets"
+
+
 @dataclass(frozen=True)
 class ConfigPacket:
     """A decoded CONFIG packet: every field present, by name (see :data:`CONFIG_FIELDS`)."""
 
     fields: dict[str, int | str]
+
+    @property
+    def firmware(self) -> str:
+        """``"arcos"`` if the packet carries fields past WATCHDOG, else ``"p2os"``."""
+        return ARCOS if ARCOS_CONFIG_FIELD in self.fields else P2OS
 
     def get(self, name: str, default: int | str | None = None) -> int | str | None:
         """A field's value, or ``default`` if this firmware did not send it."""

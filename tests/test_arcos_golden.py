@@ -1,0 +1,240 @@
+"""Golden bytes of the emulator's packets, for each firmware, built by hand in each test from
+the layouts the P2OS and ARCOS manuals document (docs/design.md sections 5 and 5b): the
+expected bytes use only ``struct`` and a checksum written here, never facl_nav's encoders.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+
+from facl_nav.envs import pioneer
+from facl_nav.p2os.emulator import RobotModel, default_firmware
+from facl_nav.p2os.link import P2OSLink
+from facl_nav.p2os.sip import parse_config, parse_standard_sip
+
+
+def checksum(body: bytes) -> int:
+    """The manuals' checksum: big-endian 16-bit word sum of the body, odd byte XORed."""
+    c = 0
+    n = len(body)
+    i = 0
+    while n > 1:
+        c = (c + ((body[i] << 8) | body[i + 1])) & 0xFFFF
+        i += 2
+        n -= 2
+    if n:
+        c ^= body[i]
+    return c
+
+
+def frame(body: bytes) -> bytes:
+    c = checksum(body)
+    return b"\xfa\xfb" + bytes([len(body) + 2]) + body + bytes([c >> 8, c & 0xFF])
+
+
+def model(subclass: str = "p2dx", firmware: str | None = None) -> RobotModel:
+    return RobotModel(
+        "open_field", start=(5.0, 5.0, 0.0), subclass=subclass, firmware=firmware, sonars_per_sip=0
+    )
+
+
+def p2os_sip_head(lvel: int = 0, rvel: int = 0, moving: bool = False) -> bytes:
+    """Type .. sonar count of a robot at the odometry origin, sonar on, motors off."""
+    return (
+        bytes([0x33 if moving else 0x32])
+        + b"\x00\x00"  # XPOS
+        + b"\x00\x00"  # YPOS
+        + b"\x00\x00"  # THPOS
+        + struct.pack("<hh", lvel, rvel)  # L VEL, R VEL
+        + bytes([125])  # BATTERY 12.5 V in 0.1 V
+        + b"\x00\x00"  # STALL_AND_BUMPERS
+        + b"\x00\x00"  # CONTROL
+        + b"\x02\x00"  # FLAGS: sonar array 1 on, motors disabled
+        + b"\x00"  # COMPASS
+        + b"\x00"  # SONAR COUNT
+    )
+
+
+IO_BLOCK = b"\x00\x00" + b"\x00" + b"\x00" + b"\x00"  # gripper/anport, analog, digin, digout
+
+
+def test_default_firmware_follows_the_subclass() -> None:
+    assert default_firmware("p2dx") == "p2os"
+    assert default_firmware("p2at8") == "p2os"
+    assert default_firmware("p3dx") == "arcos"
+    assert default_firmware("P3AT") == "arcos"
+    assert model("p3dx").firmware == "arcos"
+    assert model("p2dx").firmware == "p2os"
+    assert model("p3dx", "p2os").firmware == "p2os"
+
+
+def test_p2os_standard_sip_golden() -> None:
+    m = model("p2dx")
+    expected = frame(p2os_sip_head() + IO_BLOCK)
+    assert frame(m.sip_body()) == expected
+    assert len(expected) == 3 + 25 + 2
+
+
+def test_arcos_standard_sip_golden() -> None:
+    m = model("p3dx")
+    body = m.sip_body()
+    tail = (
+        struct.pack("<H", 125)  # BATTERYX10
+        + b"\x00"  # CHARGESTATE: not charging
+        + struct.pack("<h", 0)  # ROTVEL 0.1 deg/s
+        + struct.pack("<H", 0)  # FAULTFLAGS
+        + struct.pack("<h", 0)  # LATVEL
+        + struct.pack("<b", -128)  # TEMPERATURE: no sensor
+        + b"\x00"  # STATEOFCHARGE
+    )
+    head = p2os_sip_head() + IO_BLOCK + tail
+    assert body[: len(head)] == head
+    assert len(body) == len(head) + 4 + 4  # microcontroller time U4, FLAGS3 U4
+    assert body[-4:] == b"\x00\x00\x00\x00"
+
+
+def test_arcos_sip_turning_reports_rotvel_and_wheels() -> None:
+    m = model("p3dx")
+    m.measured = (0.0, math.radians(10.0))  # what the body did: 10 deg/s CCW
+    body = m.sip_body()
+    half = round(math.radians(10.0) / 0.0056)  # (right - left) / 2, mm/s, p3dx DiffConv
+    assert struct.unpack_from("<hh", body, 7) == (-half, half)
+    assert struct.unpack_from("<h", body, 25 + 3) == (100,)  # ROTVEL, 0.1 deg/s
+    sip = parse_standard_sip(body, P2OSLink("socket://x:1").params)
+    assert sip.firmware == "arcos"
+    assert sip.rot_vel == pytest.approx(math.radians(10.0))
+
+
+def p2os_config_fields(subclass: str) -> bytes:
+    return (
+        b"\x20"
+        + b"Pioneer\x00"
+        + subclass.encode()
+        + b"\x00"
+        + b"EMU-0001\x00"
+        + b"\x00"  # four motors
+        + struct.pack("<HHHHH", 100, 750, 100, 300, 1000)  # ROTVELTOP .. PWMMAX
+        + b"facl-nav-emulator\x00"
+        + bytes([100, 0, 0])  # SIPCYCLE ms, HOSTBAUD, AUX1BAUD
+        + struct.pack("<H", 0)  # GRIPPER
+        + struct.pack("<H", 1)  # FRONTSONAR
+        + b"\x00"  # REARSONAR
+        + struct.pack("<HHH", 110, 16570, 2000)  # LOWBATTERY, REVCOUNT, WATCHDOG
+    )
+
+
+def test_p2os_config_golden() -> None:
+    m = model("p2dx")
+    m.receive(frame(b"\x00") + frame(b"\x01") + frame(b"\x02") + frame(b"\x01"))
+    m.take_outbox()
+    m.receive(frame(b"\x12\x3b\x01\x00"))  # CONFIG 1
+    assert m.take_outbox() == [frame(p2os_config_fields("p2dx"))]
+
+
+def test_arcos_config_golden_through_the_drift_factor() -> None:
+    m = model("p3dx")
+    m.receive(frame(b"\x00") + frame(b"\x01") + frame(b"\x02") + frame(b"\x01"))
+    m.take_outbox()
+    m.receive(frame(b"\x12\x3b\x01\x00"))
+    rest = (
+        b"\x00"  # NORMALMPACS
+        + struct.pack("<HHHHHH", 255, 0, 300, 50, 100, 750)  # STALLVAL .. TRANSVELMAX
+        + struct.pack("<HHHHH", 100, 100, 40, 20, 0)  # ROTACCEL, ROTDECEL, ROTKP/KV/KI
+        + struct.pack("<HHHHH", 300, 300, 40, 20, 0)  # TRANSACCEL .. TRANSKI
+        + bytes([5, 5, 0, 40, 0, 0])  # FRONTBUMPS .. GYROTYPE
+        + struct.pack("<h", 0)  # DRIFTFACTOR
+    )
+    expected = frame(p2os_config_fields("p3dx") + rest)
+    assert m.take_outbox() == [expected]
+    config = parse_config(expected[3:-2])
+    assert config.firmware == "arcos"
+    assert config.get("drift_factor") == 0
+    assert config.get("trans_vel_max") == pioneer.MAX_TRANS_VEL_MM_S
+
+
+@pytest.mark.parametrize("firmware", ["p2os", "arcos"])
+def test_encoder_packet_golden_single_and_stream(firmware: str) -> None:
+    m = model("p2dx", firmware)
+    m.receive(frame(b"\x00") + frame(b"\x01") + frame(b"\x02") + frame(b"\x01"))
+    m.take_outbox()
+    m.wheel_mm = [840.0, -420.0]  # p2dx DistConv 0.84 mm per tick
+    expected = frame(b"\x90" + struct.pack("<ii", 1000, -500))
+    m.receive(frame(b"\x13\x3b\x01\x00"))  # ENCODER 1: one packet
+    assert m.take_outbox() == [expected]
+    m.tick()
+    assert all(p[3] != 0x90 for p in m.take_outbox())  # not a stream
+    m.receive(frame(b"\x13\x3b\x02\x00"))  # ENCODER 2: a stream, one each cycle
+    m.take_outbox()
+    for _ in range(3):
+        m.tick()
+        assert [p[3] for p in m.take_outbox()].count(0x90) == 1
+    m.receive(frame(b"\x13\x3b\x00\x00"))  # ENCODER 0: stop
+    m.tick()
+    assert all(p[3] != 0x90 for p in m.take_outbox())
+
+
+@pytest.mark.parametrize("firmware", ["p2os", "arcos"])
+def test_io_packet_golden(firmware: str) -> None:
+    m = model("p3dx", firmware)
+    m.receive(frame(b"\x00") + frame(b"\x01") + frame(b"\x02") + frame(b"\x01"))
+    m.take_outbox()
+    m.receive(frame(b"\x28\x3b\x01\x00"))  # IOREQUEST 1
+    expected = frame(b"\xf0" + b"\x01\x00" + b"\x01\x00" + b"\x08" + b"\x00\x00" * 8)
+    assert m.take_outbox() == [expected]
+
+
+def test_vel2_drives_each_wheel() -> None:
+    m = model("p3dx")
+    m.receive(frame(b"\x00") + frame(b"\x01") + frame(b"\x02") + frame(b"\x01"))
+    m.receive(frame(b"\x04\x3b\x01\x00"))  # ENABLE 1
+    # VEL2: high byte left, low byte right, each a signed byte of 20 mm/s.
+    m.receive(frame(b"\x20\x3b" + bytes([10, 10])))
+    assert m.setpoint == pytest.approx((0.2, 0.0))
+    # Little-endian argument: the low byte (right) first. Right -5, left +5: clockwise.
+    m.receive(frame(b"\x20\x3b" + bytes([0xFB, 5])))
+    v, w = m.setpoint
+    assert v == pytest.approx(0.0)
+    assert w == pytest.approx(-100 * 0.0056)
+
+
+@pytest.mark.parametrize(
+    "arg",
+    [b"\x2b\x03abc", b"\x2b\x03abc\x00", b"\x2babc\x00"],
+    ids=["length", "length+NUL", "NUL-terminated"],
+)
+def test_string_argument_forms_are_accepted(arg: bytes) -> None:
+    m = model("p3dx")
+    m.receive(frame(b"\x00") + frame(b"\x01") + frame(b"\x02") + frame(b"\x01"))
+    m.receive(frame(b"\x3f" + arg))  # a command the emulator does not run, string arg
+    assert m.bad_packets == 0
+    assert m.commands()[-1][1] == b"abc"
+
+
+def test_a_refused_packet_still_feeds_the_watchdog() -> None:
+    m = model("p2dx")
+    m.receive(frame(b"\x00") + frame(b"\x01") + frame(b"\x02") + frame(b"\x01"), now=0.0)
+    m.receive(frame(b"\x0b\x99\x00"), now=5.0)  # unknown argument type: refused
+    assert m.bad_packets == 1
+    assert m.last_packet == 5.0
+
+
+@pytest.mark.parametrize("firmware", ["p2os", "arcos"])
+def test_stalled_wheels_report_the_speed_they_have(firmware: str) -> None:
+    # The robot at 0.4 m from the east wall of the open field (10 m), facing it.
+    m = RobotModel("open_field", start=(9.6, 5.0, 0.0), firmware=firmware, sonars_per_sip=0)
+    m.receive(frame(b"\x00") + frame(b"\x01") + frame(b"\x02") + frame(b"\x01"))
+    m.receive(frame(b"\x04\x3b\x01\x00") + frame(b"\x0b\x3b\xc8\x00"))  # ENABLE 1, VEL 200
+    t = 0.0
+    for _ in range(60):
+        m.receive(frame(b"\x00"), now=t)
+        m.tick(now=t)
+        t += 0.1
+    m.take_outbox()
+    m.tick(now=t)
+    body = m.take_outbox()[-1][3:-2]
+    assert body[13] & 0x01 and body[12] & 0x01  # both wheels stalled (bits 8 and 0)
+    lvel, rvel = struct.unpack_from("<hh", body, 7)
+    assert abs(lvel) <= 5 and abs(rvel) <= 5  # the wheels do not turn against the wall
