@@ -238,3 +238,29 @@ def test_stalled_wheels_report_the_speed_they_have(firmware: str) -> None:
     assert body[13] & 0x01 and body[12] & 0x01  # both wheels stalled (bits 8 and 0)
     lvel, rvel = struct.unpack_from("<hh", body, 7)
     assert abs(lvel) <= 5 and abs(rvel) <= 5  # the wheels do not turn against the wall
+
+
+@pytest.mark.parametrize(
+    ("tail", "firmware", "battery", "rot_deg"),
+    [
+        (None, "p2os", 12.5, 0.0),  # no IO block at all
+        (b"", "p2os", 12.5, 0.0),  # IO block, nothing after DIGOUT: P2OS
+        (struct.pack("<H", 123), "arcos", 12.3, 0.0),  # BATTERYX10 only
+        (struct.pack("<HBh", 123, 3, -150), "arcos", 12.3, -15.0),  # through ROTVEL
+        (struct.pack("<HBhHhbbII", 131, 1, 300, 4, 0, 25, 80, 7, 9), "arcos", 13.1, 30.0),
+    ],
+)
+def test_sip_tail_read_as_far_as_it_goes(
+    tail: bytes | None, firmware: str, battery: float, rot_deg: float
+) -> None:
+    body = p2os_sip_head() + (b"" if tail is None else IO_BLOCK + tail)
+    sip = parse_standard_sip(body, P2OSLink("socket://x:1").params)
+    assert sip.firmware == firmware
+    assert sip.battery_v == pytest.approx(battery)
+    assert sip.rot_vel == pytest.approx(math.radians(rot_deg))
+    assert (sip.io is None) == (tail is None)
+    if tail is not None and len(tail) == 19:
+        a = sip.arcos
+        assert a is not None
+        assert (a.charge_state, a.fault_flags, a.temperature, a.state_of_charge) == (1, 4, 25, 80)
+        assert (a.uc_time_us, a.flags3) == (7, 9)

@@ -72,11 +72,13 @@ FIRMWARES = (P2OS, ARCOS)
 #: Bytes of the P2OS IO block after the sonar readings (gripper/anport U2, analog,
 #: digin, digout U1).
 IO_BYTES = 5
-#: Struct layout of the ARCOS tail after the IO block, and its shortest accepted prefix
-#: (through FAULTFLAGS: BATTERYX10, CHARGESTATE, ROTVEL, FAULTFLAGS).
+#: Struct layout of the ARCOS tail after the IO block; each field is read only if its bytes
+#: are there (as ARIA reads it), the shortest tail being BATTERYX10 alone.
 _ARCOS_TAIL = "<HBhHhbbII"
 ARCOS_TAIL_BYTES = struct.calcsize(_ARCOS_TAIL)
-_ARCOS_TAIL_MIN = struct.calcsize("<HBhH")
+_ARCOS_TAIL_MIN = 2
+#: Bytes of the tail through each field (its end offset), in order.
+_TAIL_ENDS = (2, 3, 5, 7, 9, 10, 11, 15, 19)
 
 
 @dataclass(frozen=True)
@@ -95,9 +97,10 @@ class ArcosTail:
 
     Attributes:
         battery_v: BATTERYX10 / 10 (V).
-        charge_state: CHARGESTATE (0 not charging, 1 bulk, 2 overcharge, 3 float, 4 balance).
-        rot_vel: ROTVEL (rad/s; the robot sends 0.1 deg/s).
-        fault_flags: FAULTFLAGS.
+        charge_state: CHARGESTATE (0 not charging, 1 bulk, 2 overcharge, 3 float, 4 balance),
+            None if absent.
+        rot_vel: ROTVEL (rad/s; the robot sends 0.1 deg/s), None if absent.
+        fault_flags: FAULTFLAGS, None if absent.
         lat_vel: LATVEL (m/s), 0 if absent.
         temperature: TEMPERATURE (deg C; -128: no sensor), None if absent.
         state_of_charge: STATEOFCHARGE (%), None if absent.
@@ -106,9 +109,9 @@ class ArcosTail:
     """
 
     battery_v: float
-    charge_state: int
-    rot_vel: float
-    fault_flags: int
+    charge_state: int | None = None
+    rot_vel: float | None = None
+    fault_flags: int | None = None
     lat_vel: float = 0.0
     temperature: int | None = None
     state_of_charge: int | None = None
@@ -122,17 +125,17 @@ def parse_arcos_tail(data: bytes) -> ArcosTail | None:
         return None
     raw = bytes(data[:ARCOS_TAIL_BYTES]).ljust(ARCOS_TAIL_BYTES, b"\x00")
     bx10, charge, rot, faults, lat, temp, soc, uc, f3 = struct.unpack(_ARCOS_TAIL, raw)
-    n = len(data)
+    has = [len(data) >= end for end in _TAIL_ENDS]
     return ArcosTail(
         battery_v=bx10 / 10.0,
-        charge_state=charge,
-        rot_vel=math.radians(rot / 10.0),
-        fault_flags=faults,
-        lat_vel=lat / 1000.0 if n >= 9 else 0.0,
-        temperature=temp if n >= 10 else None,
-        state_of_charge=soc if n >= 11 else None,
-        uc_time_us=uc if n >= 15 else None,
-        flags3=f3 if n >= 19 else None,
+        charge_state=charge if has[1] else None,
+        rot_vel=math.radians(rot / 10.0) if has[2] else None,
+        fault_flags=faults if has[3] else None,
+        lat_vel=lat / 1000.0 if has[4] else 0.0,
+        temperature=temp if has[5] else None,
+        state_of_charge=soc if has[6] else None,
+        uc_time_us=uc if has[7] else None,
+        flags3=f3 if has[8] else None,
     )
 
 
@@ -293,7 +296,8 @@ def parse_standard_sip(body: bytes, params: RobotParams) -> StandardSIP:
     rot_vel = (right_mm - left_mm) / 2.0 * params.diff_conv
     if arcos is not None:
         battery_v = arcos.battery_v
-        rot_vel = arcos.rot_vel
+        if arcos.rot_vel is not None:
+            rot_vel = arcos.rot_vel
     return StandardSIP(
         moving=b[0] == SIP_MOVING,
         x_raw=x_raw,
