@@ -264,3 +264,21 @@ def test_sip_tail_read_as_far_as_it_goes(
         assert a is not None
         assert (a.charge_state, a.fault_flags, a.temperature, a.state_of_charge) == (1, 4, 25, 80)
         assert (a.uc_time_us, a.flags3) == (7, 9)
+
+
+def test_an_unknown_firmware_is_refused() -> None:
+    from facl_nav.p2os.emulator import EmulatorArgumentError
+
+    with pytest.raises(EmulatorArgumentError) as info:
+        model("p2dx", "arcos2")
+    assert info.value.parameter == "firmware"
+    assert "p2os, arcos" in str(info.value)
+
+
+def test_p2os_sim_firmware_option_is_checked(capsys: pytest.CaptureFixture[str]) -> None:
+    from facl_nav.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["p2os-sim", "--firmware", "arcos2"])
+    assert info.value.code == 2
+    assert "--firmware" in capsys.readouterr().err
