@@ -1,9 +1,11 @@
 """``facl-nav train --agent ppo|dqn`` and ``facl-nav eval`` of the SB3 model it saves."""
 
 import json
+import zipfile
 
 import pytest
 
+from facl_nav.agents.baselines import META_MEMBER
 from facl_nav.cli import main
 
 pytest.importorskip("stable_baselines3")
@@ -43,6 +45,16 @@ def test_eval_of_an_sb3_model_on_the_wrong_env_is_refused(tmp_path):
     with pytest.raises(SystemExit, match="was trained for observations"):
         main(["eval", "--model", str(out / "model.zip"), "--env",
               "facl_nav/FusedNavigation-v0", "--episodes", "1"])  # fmt: skip
+    # without its folder's summary.json, the record inside the zip says the algorithm and env
     (out / "summary.json").unlink()
+    assert main(["eval", "--model", str(out / "model.zip"), "--episodes", "1"]) == 0
+    # a zip without that record (an SB3 model saved by SB3 itself) and no summary: refused
+    with (
+        zipfile.ZipFile(out / "model.zip") as src,
+        zipfile.ZipFile(tmp_path / "bare.zip", "w") as dst,
+    ):
+        for item in src.infolist():
+            if item.filename != META_MEMBER:
+                dst.writestr(item, src.read(item.filename))
     with pytest.raises(SystemExit, match="cannot tell the SB3 algorithm"):
-        main(["eval", "--model", str(out / "model.zip"), "--episodes", "1"])
+        main(["eval", "--model", str(tmp_path / "bare.zip"), "--episodes", "1"])

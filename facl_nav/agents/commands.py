@@ -458,16 +458,28 @@ def _eval_sb3(args: argparse.Namespace) -> int:
 
     from stable_baselines3.common.base_class import BaseAlgorithm
 
-    from facl_nav.agents.baselines import algorithm_class
+    from facl_nav.agents.baselines import (
+        BaselineFileError,
+        MissingTaskError,
+        algorithm_class,
+        read_baseline_meta,
+    )
 
     summary_path = args.model.parent / "summary.json"
-    algo = None
-    if summary_path.exists():
-        algo = json.loads(summary_path.read_text()).get("agent")
+    algo = saved_env = None
+    try:  # the record inside the zip (facl-nav train writes it), else the folder's summary
+        meta = read_baseline_meta(args.model)
+        algo, saved_env = meta["algo"], meta["env_id"]
+    except MissingTaskError:
+        if summary_path.exists():
+            summary = json.loads(summary_path.read_text())
+            algo, saved_env = summary.get("agent"), summary.get("env")
+    except (BaselineFileError, OSError) as exc:
+        raise SystemExit(f"facl-nav eval: {exc}") from None
     if algo not in AGENTS[1:]:
         raise SystemExit(
-            f"facl-nav eval: cannot tell the SB3 algorithm of {args.model}: its folder needs"
-            " the summary.json written by facl-nav train"
+            f"facl-nav eval: cannot tell the SB3 algorithm of {args.model}: it records no"
+            " task (train it with facl-nav train) and its folder has no summary.json"
         )
     try:
         model: BaseAlgorithm = algorithm_class(algo).load(args.model, device="cpu")
@@ -475,7 +487,9 @@ def _eval_sb3(args: argparse.Namespace) -> int:
         raise SystemExit(f"facl-nav eval: {args.model} is not a {algo} model: {exc}") from None
     from facl_nav.agents.baselines import action_type
 
-    env_id = args.env or json.loads(summary_path.read_text())["env"]
+    env_id = args.env or saved_env
+    if env_id is None:
+        raise SystemExit(f"facl-nav eval: {args.model} does not say its env: pass --env ID")
     env = _sb3_eval_env(algo, env_id, _env_kwargs(args, action_type(algo, env_id, args.env_kwargs)))
     if (
         model.observation_space.shape != env.observation_space.shape
