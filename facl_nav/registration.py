@@ -54,6 +54,18 @@ ENV_SPECS: dict[str, tuple[str, int | None, dict]] = {
 }
 
 
+def env_id_version(env_id: str | None) -> int | None:
+    """The version of an env id (``facl_nav/X-v1`` -> 1); None without an id or a version."""
+    if not env_id:
+        return None
+    from gymnasium.envs.registration import parse_env_id
+
+    try:
+        return parse_env_id(env_id)[2]
+    except gym.error.Error:
+        return None
+
+
 def register_envs() -> None:
     """Register every facl-nav env id that is not registered yet."""
     warnings.filterwarnings(

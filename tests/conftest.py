@@ -1,13 +1,17 @@
-"""Shared test set-up: headless rendering, a non-interactive matplotlib backend, and
-reproducible property-based tests (hypothesis draws the same examples on every run)."""
+"""Shared test set-up: headless rendering, a non-interactive matplotlib backend,
+reproducible property-based tests (hypothesis draws the same examples on every run), and
+signal handlers left as each test found them."""
 
 from __future__ import annotations
 
 import os
+import signal
 from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 import pytest
+
+from facl_nav.p2os import interrupts
 
 if TYPE_CHECKING:
     from facl_nav.p2os.emulator import P2OSEmulator
@@ -24,6 +28,16 @@ except ImportError:  # pragma: no cover - hypothesis is in the dev extra
 else:
     settings.register_profile("facl_nav", derandomize=True, deadline=None)
     settings.load_profile("facl_nav")
+
+
+@pytest.fixture(autouse=True)
+def signal_dispositions() -> Iterator[None]:
+    """Every test leaves the process's signal handlers and the interrupt state as found."""
+    before = {s: signal.getsignal(s) for s in interrupts.SAFETY_SIGNALS}
+    yield
+    interrupts.reset()
+    for s, h in before.items():
+        signal.signal(s, h)
 
 
 @pytest.fixture

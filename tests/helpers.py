@@ -15,6 +15,9 @@ from facl_nav.p2os.protocol import Command
 if TYPE_CHECKING:
     from facl_nav.p2os.emulator import P2OSEmulator
 
+#: The stop sequence a robot must receive on every exit path, as command names.
+STOP = ["STOP", "VEL 0", "RVEL 0", "ENABLE 0", "CLOSE"]
+
 
 def wait_until(predicate: Callable[[], bool], timeout: float = 3.0, poll: float = 0.005) -> bool:
     """Call ``predicate`` every ``poll`` s until it is true (True) or ``timeout`` s have

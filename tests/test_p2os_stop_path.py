@@ -13,12 +13,12 @@ import logging
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
 import pytest
-from helpers import wait_until
+from helpers import STOP, wait_until
 
 import facl_nav  # noqa: F401 - registers the env ids
 from facl_nav.agents.facl import FACL
@@ -31,18 +31,6 @@ from facl_nav.p2os.link import P2OSConnectionError, P2OSLink, StopReport
 from facl_nav.p2os.protocol import Command, command_name
 
 pytestmark = pytest.mark.timeout(60)
-
-STOP = ["STOP", "VEL 0", "RVEL 0", "ENABLE 0", "CLOSE"]
-
-
-@pytest.fixture(autouse=True)
-def signal_dispositions() -> Iterator[None]:
-    """Every test leaves the process's signal handlers and the interrupt state as found."""
-    before = {s: signal.getsignal(s) for s in interrupts.SAFETY_SIGNALS}
-    yield
-    interrupts.reset()
-    for s, h in before.items():
-        signal.signal(s, h)
 
 
 def packets_after_open(emu: P2OSEmulator, connection: int = 1) -> list[str]:

@@ -7,7 +7,6 @@ observation layout, and SB3 not installed, each a clear exit 2."""
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
 import time
@@ -18,6 +17,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import STOP
 
 pytest.importorskip("stable_baselines3")
 
@@ -35,23 +35,12 @@ from facl_nav.p2os.protocol import Command, command_name  # noqa: E402
 pytestmark = pytest.mark.timeout(120)
 
 ENV = "facl_nav/GoalSeeking-v1"
-STOP = ["STOP", "VEL 0", "RVEL 0", "ENABLE 0", "CLOSE"]
 NOWHERE = "socket://127.0.0.1:1"  # nothing listens: a run that got there connected
 #: Tiny runs: (algorithm, action variant, SB3 overrides).
 TINY = {
     "ppo": ("continuous", {"n_envs": 1, "n_steps": 64, "batch_size": 64, "n_epochs": 2}),
     "dqn": ("discrete", {"learning_starts": 64, "train_freq": 16, "gradient_steps": 1}),
 }
-
-
-@pytest.fixture(autouse=True)
-def signal_dispositions() -> Iterator[None]:
-    """Every test leaves the process's signal handlers and the interrupt state as found."""
-    before = {s: signal.getsignal(s) for s in interrupts.SAFETY_SIGNALS}
-    yield
-    interrupts.reset()
-    for s, h in before.items():
-        signal.signal(s, h)
 
 
 @pytest.fixture(scope="module")

@@ -68,6 +68,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from facl_nav.registration import env_id_version
+
 #: The behaviours, the keys of the tables (the envs' task names).
 GOAL_SEEKING = "goal_seeking"
 OBSTACLE_AVOIDANCE = "obstacle_avoidance"
@@ -450,6 +452,14 @@ class MissingTaskError(BaselineFileError):
     """An SB3 model file without the :data:`META_MEMBER` that says its task."""
 
 
+def fits_spaces(model: Any, observation_space: gym.Space, action_space: gym.Space) -> bool:
+    """Does an SB3 model act on these spaces (same observation shape, same action space)?"""
+    return (
+        model.observation_space.shape == observation_space.shape
+        and model.action_space == action_space
+    )
+
+
 def model_kind(path: str | Path) -> str | None:
     """``"facl"`` for a FACL model (an ``.npz`` archive with a ``meta`` header), ``"sb3"``
     for an SB3 model (a zip with ``data`` and ``policy.pth``), None for anything else (no
@@ -474,17 +484,6 @@ def _space_record(space: gym.Space) -> dict[str, Any]:
     return {"type": type(space).__name__}
 
 
-def _id_version(env_id: str | None) -> int | None:
-    if not env_id:
-        return None
-    from gymnasium.envs.registration import parse_env_id
-
-    try:
-        return parse_env_id(env_id)[2]
-    except gym.error.Error:
-        return None
-
-
 def _meta_record(
     model: Any,
     algo: str,
@@ -507,7 +506,7 @@ def _meta_record(
         "format_version": META_FORMAT_VERSION,
         "algo": _check_algo(algo),
         "env_id": env_id,
-        "env_version": _id_version(env_id),
+        "env_version": env_id_version(env_id),
         "task_config": config.to_dict(),
         "rescale_obs": bool(rescale_obs),
         "observation_shape": list(model.observation_space.shape),
@@ -640,10 +639,7 @@ def record_task(
             rescale_obs = bool(hyperparameters(key, env_id, kwargs).get("rescale_obs", False))
         wrapped = wrap_observation(env) if rescale_obs else env
         model = algorithm_class(key).load(path, device="cpu")
-        if (
-            model.observation_space.shape != wrapped.observation_space.shape
-            or model.action_space != wrapped.action_space
-        ):
+        if not fits_spaces(model, wrapped.observation_space, wrapped.action_space):
             raise BaselineFileError(
                 f"{path} acts on observations {model.observation_space.shape} and actions"
                 f" {model.action_space}; {env_id} with {kwargs} has"

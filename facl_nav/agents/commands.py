@@ -485,16 +485,13 @@ def _eval_sb3(args: argparse.Namespace) -> int:
         model: BaseAlgorithm = algorithm_class(algo).load(args.model, device="cpu")
     except (zipfile.BadZipFile, ValueError, KeyError) as exc:
         raise SystemExit(f"facl-nav eval: {args.model} is not a {algo} model: {exc}") from None
-    from facl_nav.agents.baselines import action_type
+    from facl_nav.agents.baselines import action_type, fits_spaces
 
     env_id = args.env or saved_env
     if env_id is None:
         raise SystemExit(f"facl-nav eval: {args.model} does not say its env: pass --env ID")
     env = _sb3_eval_env(algo, env_id, _env_kwargs(args, action_type(algo, env_id, args.env_kwargs)))
-    if (
-        model.observation_space.shape != env.observation_space.shape
-        or model.action_space != env.action_space
-    ):
+    if not fits_spaces(model, env.observation_space, env.action_space):
         raise SystemExit(
             f"facl-nav eval: {args.model} was trained for observations"
             f" {model.observation_space.shape} and actions {model.action_space};"

@@ -65,6 +65,7 @@ from numba import njit
 from facl_nav.agents.callbacks import as_callback, single_vec_env, step_locals
 from facl_nav.agents.fis import GridFIS, fire_kernel, make_fis
 from facl_nav.agents.logger import configure, default_logger, writes_anything
+from facl_nav.registration import env_id_version
 
 #: Version of the saved-model format: 2 adds the task's settings (``task_config``) and the
 #: env id's version to the header; format 1 files are still read (see :meth:`FACL.load`).
@@ -1102,7 +1103,7 @@ class FACL:
             "task": self.task_name,
             "task_config": self.task_config.to_dict(),
             "env_id": self.env_id,
-            "env_version": _id_version(self.env_id),
+            "env_version": env_id_version(self.env_id),
             "observation_names": list(self.observation_names),
             "rotations": list(self.rotations),
             "translations": None if self.translations is None else list(self.translations),
@@ -1372,18 +1373,6 @@ def _saved_task_config(meta: dict[str, Any], path: Path) -> Any:
             f"{path}: its task config is {config.name!r} but its task is {meta.get('task')!r}"
         )
     return config
-
-
-def _id_version(env_id: str | None) -> int | None:
-    """The version of a registered env id (``facl_nav/X-v1`` -> 1), None without one."""
-    if env_id is None:
-        return None
-    from gymnasium.envs.registration import parse_env_id
-
-    try:
-        return parse_env_id(env_id)[2]
-    except gym.error.Error:
-        return None
 
 
 def replace_params(params: FACLParams, **changes: Any) -> FACLParams:

@@ -524,14 +524,14 @@ def _check_spaces(policy: _Policy, env: Any, path: Path) -> str | None:
     differs), or None; for a rescaled model, sets the map of ``env``'s observations."""
     if policy.kind != "sb3":
         return None
+    from facl_nav.agents.baselines import fits_spaces, wrap_observation
+
     space = env.observation_space
     if policy.rescale_obs:
-        from facl_nav.agents.baselines import wrap_observation
-
         rescaled = wrap_observation(env)  # only its map is used; env is stepped as is
         space, policy.rescale = rescaled.observation_space, rescaled.observation
     model = policy.model
-    if model.observation_space.shape != space.shape or model.action_space != env.action_space:
+    if not fits_spaces(model, space, env.action_space):
         return (
             f"facl-nav run: {path} was trained for observations {model.observation_space.shape}"
             f" and actions {model.action_space}; the P2OS env of its task"
