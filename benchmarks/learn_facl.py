@@ -46,7 +46,6 @@ from typing import Any
 
 import numpy as np
 
-EVAL_SEED_BASE = 100_000
 NOISE = {"sonar_noise_std": 0.05, "sonar_dropout": 0.02}
 NAMES = {"goal": "GoalSeeking", "avoid": "ObstacleAvoidance", "fused": "FusedNavigation"}
 DEFAULT_STEPS = {"goal": 20_000, "avoid": 50_000, "fused": 300_000}
@@ -76,22 +75,17 @@ def _escaped(name: str, path: np.ndarray, collided: bool) -> bool:
 
 
 def evaluate(policy: Any, eid: str, episodes: int, **env_kwargs: Any) -> dict[str, Any]:
-    """Greedy episodes on held-out seeds, all in lockstep (one batched policy call a step)."""
-    import gymnasium as gym
+    """Greedy episodes on the held-out seeds, all in lockstep (one batched policy call a step)."""
+    from facl_nav.evaluation import evaluate_env_id
 
-    from facl_nav.bench.metrics import is_goal_directed, run_episodes, summarize
-
-    envs = [gym.make(eid, **env_kwargs) for _ in range(episodes)]
-    goal = is_goal_directed(eid, envs[0])
-    seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
-    return summarize(run_episodes(envs, policy, seeds, goal), goal)
+    return evaluate_env_id(eid, policy, episodes, **env_kwargs)[0]
 
 
 def evaluate_u(policy: Any, eid: str, episodes: int) -> dict[str, Any]:
     """The concave trap: ``u_dead_end`` from starts in front of the U (see the docstring)."""
     import gymnasium as gym
 
-    from facl_nav.bench.metrics import run_episodes, summarize
+    from facl_nav.evaluation import run_episodes, summarize
 
     class _StartAt(gym.Wrapper):
         def __init__(self, env: gym.Env, start: list[float]) -> None:
@@ -105,10 +99,6 @@ def evaluate_u(policy: Any, eid: str, episodes: int) -> dict[str, Any]:
     return summarize(run_episodes(envs, policy, list(range(episodes)), True), True)
 
 
-def policy_of(agent: Any) -> Any:
-    return lambda batch: agent.predict(batch, deterministic=True)[0]
-
-
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """Train one seed on one behaviour and evaluate it (runs in a worker process)."""
     warnings.filterwarnings("ignore", message=".*is out of date.*")
@@ -117,6 +107,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     import facl_nav  # noqa: F401
     from facl_nav.agents.commands import evaluate_agent
     from facl_nav.agents.facl import FACL
+    from facl_nav.evaluation import EVAL_SEED_BASE, batch_policy
 
     eid, seed, steps, episodes = job["env"], job["seed"], job["steps"], job["episodes"]
     t0 = time.perf_counter()
@@ -124,7 +115,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     agent = FACL(env, seed=seed, fis=job.get("fis"), **job.get("params", {}))
     agent.learn(steps)
     train_s = time.perf_counter() - t0
-    policy = policy_of(agent)
+    policy = batch_policy(agent)
     out = {"env": eid, "seed": seed, "steps": steps, "train_s": train_s}
     out.update(evaluate(policy, eid, episodes))
     if job["behaviour"] == "fused":
@@ -146,8 +137,9 @@ def rule_reference(behaviour: str, eid: str, episodes: int, u_episodes: int) -> 
 
     import facl_nav  # noqa: F401
     from facl_nav.agents.rule import ReactiveRule
+    from facl_nav.evaluation import batch_policy
 
-    policy = policy_of(ReactiveRule(gym.make(eid)))
+    policy = batch_policy(ReactiveRule(gym.make(eid)))
     out = evaluate(policy, eid, episodes)
     if behaviour == "fused":
         out["noisy_success_rate"] = evaluate(policy, eid, episodes, **NOISE)["success_rate"]

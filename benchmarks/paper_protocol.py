@@ -28,7 +28,6 @@ import numpy as np
 
 SCENARIO = "cluttered"
 NOISE = {"sonar_noise_std": 0.05, "sonar_dropout": 0.02}
-EVAL_SEED_BASE = 100_000
 
 
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
@@ -38,14 +37,13 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
 
     import facl_nav  # noqa: F401
     from facl_nav.agents.facl import FACL
-    from facl_nav.bench.metrics import run_episodes, summarize
+    from facl_nav.evaluation import batch_policy, eval_seeds, run_episodes, summarize
 
     t0 = time.perf_counter()
     agent = FACL(gym.make(job["env"], scenario=SCENARIO), seed=job["seed"]).learn(job["steps"])
     train_s = time.perf_counter() - t0
     envs = [gym.make(job["env"], scenario=SCENARIO, **NOISE) for _ in range(job["episodes"])]
-    seeds = [EVAL_SEED_BASE + k for k in range(job["episodes"])]
-    episodes = run_episodes(envs, lambda b: agent.predict(b, deterministic=True)[0], seeds, True)
+    episodes = run_episodes(envs, batch_policy(agent), eval_seeds(job["episodes"]), True)
     metrics = summarize(episodes, True)
     paths = [
         {"xy": np.asarray(env.unwrapped.path).tolist(), "outcome": e.outcome}

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from facl_nav.bench.metrics import evaluate, is_goal_directed, run_episode, summarize
+from facl_nav.evaluation import evaluate, is_goal_directed, run_episode, summarize
 
 FORWARD, STAY, CRASH, ZIGZAG = 0, 1, 2, 3
 

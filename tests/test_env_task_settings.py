@@ -16,11 +16,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import facl_nav
-from facl_nav.bench.metrics import GOAL_DIRECTED_ENV_IDS, GOAL_FREE_ENV_IDS, is_goal_directed
 from facl_nav.envs.base import TaskEnv
 from facl_nav.envs.nav_env import NavEnv
 from facl_nav.envs.task_config import TaskConfig, TaskConfigError
 from facl_nav.envs.tasks import Command, Reading, make_task
+from facl_nav.evaluation import GOAL_DIRECTED_ENV_IDS, GOAL_FREE_ENV_IDS, is_goal_directed
 from facl_nav.p2os.emulator import P2OSEmulator, RobotModel
 from facl_nav.p2os.env import P2OSEnv
 

@@ -11,7 +11,7 @@ import pytest
 
 import facl_nav  # noqa: F401
 from facl_nav.agents.rule import ReactiveRule
-from facl_nav.bench.metrics import run_episodes, summarize
+from facl_nav.evaluation import run_episodes, summarize
 
 CLEAR = 5.0
 

@@ -29,7 +29,7 @@ import numpy as np
 
 import facl_nav  # noqa: F401  (registers the ids)
 from facl_nav.agents.facl import FACL
-from facl_nav.bench.metrics import run_episodes, summarize
+from facl_nav.evaluation import batch_policy, eval_seeds, run_episodes, summarize
 
 
 def unit_rows(q: np.ndarray) -> np.ndarray:
@@ -68,9 +68,7 @@ def one(seed: int, scale: float = 5.0, goal_steps: int = 20_000, avoid_steps: in
     composed_start(fused, goal, avoid, scale)
     fused.learn(total - goal_steps - avoid_steps)
     envs = [gym.make("facl_nav/FusedNavigation-v1") for _ in range(100)]
-    seeds = list(range(100_000, 100_100))
-    policy = lambda b: fused.predict(b, deterministic=True)[0]  # noqa: E731
-    m = summarize(run_episodes(envs, policy, seeds, True), True)
+    m = summarize(run_episodes(envs, batch_policy(fused), eval_seeds(100), True), True)
     return seed, scale, m["success_rate"], m["collision_rate"]
 
 

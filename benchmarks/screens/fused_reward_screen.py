@@ -91,6 +91,7 @@ def run_one(job):
     import facl_nav  # noqa: F401  (registers the ids)
     from facl_nav.agents.commands import evaluate_agent
     from facl_nav.agents.facl import FACL
+    from facl_nav.evaluation import batch_policy, eval_seeds
 
     cfg, seed, steps, eps = job["cfg"], job["seed"], job["steps"], job["eps"]
     env = Rew(gym.make("facl_nav/FusedNavigation-v0"), cfg)
@@ -99,9 +100,7 @@ def run_one(job):
     ag.learn(steps)
     tt = time.perf_counter() - t0
     out = {"seed": seed, "train_s": tt}
-    m, _ = evaluate_agent(
-        ag, gym.make("facl_nav/FusedNavigation-v0"), [100000 + k for k in range(eps)]
-    )
+    m, _ = evaluate_agent(ag, gym.make("facl_nav/FusedNavigation-v0"), eval_seeds(eps))
     out.update(succ=m["success_rate"], coll=m["collision_rate"], tout=m["timeout_rate"])
     if job.get("u"):
         from pathlib import Path
@@ -109,15 +108,13 @@ def run_one(job):
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
         from learn_facl import evaluate_u
 
-        m = evaluate_u(
-            lambda b: ag.predict(b, deterministic=True)[0], "facl_nav/FusedNavigation-v0", 50
-        )
+        m = evaluate_u(batch_policy(ag), "facl_nav/FusedNavigation-v0", 50)
         out["u"] = m["success_rate"]
     if job.get("noise"):
         m, _ = evaluate_agent(
             ag,
             gym.make("facl_nav/FusedNavigation-v0", sonar_noise_std=0.05, sonar_dropout=0.02),
-            [100000 + k for k in range(eps)],
+            eval_seeds(eps),
         )
         out["noisy"] = m["success_rate"]
     if job.get("save"):

@@ -26,7 +26,7 @@ import numpy as np
 import facl_nav  # noqa: F401  (registers the ids)
 from facl_nav.agents.facl import FACL
 from facl_nav.agents.rule import ReactiveRule
-from facl_nav.bench.metrics import run_episodes, summarize
+from facl_nav.evaluation import batch_policy, eval_seeds, run_episodes, summarize
 
 ENV = "facl_nav/FusedNavigation-v1"
 
@@ -50,8 +50,8 @@ def evaluate(peaks_json: str, maps: int) -> tuple[str, float, float]:
     warnings.filterwarnings("ignore", message=".*is out of date.*")
     agent = projected(json.loads(peaks_json))
     envs = [gym.make(ENV) for _ in range(maps)]
-    policy = lambda b: agent.predict(b, deterministic=True)[0]  # noqa: E731
-    m = summarize(run_episodes(envs, policy, list(range(200_000, 200_000 + maps)), True), True)
+    m = summarize(run_episodes(envs, batch_policy(agent), eval_seeds(maps, 200_000), True), True)
+
     return peaks_json, m["success_rate"], m["collision_rate"]
 
 

@@ -37,9 +37,8 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.cli_types import int_at_least
+from facl_nav.evaluation import EVAL_SEED_BASE, episode_outcome, eval_seeds
 
-#: Evaluation episodes use seeds from here on, away from any training seed.
-EVAL_SEED_BASE = 100_000
 #: ``facl``, or a Stable-Baselines3 algorithm of :mod:`facl_nav.agents.baselines` (the
 #: ``baselines`` extra), trained with the project's hyperparameter table.
 AGENTS = ("facl", "ppo", "dqn", "a2c", "sac")
@@ -216,17 +215,14 @@ def evaluate_agent(
     agent: Any, env: gym.Env, seeds: list[int], deterministic: bool = True
 ) -> tuple[dict[str, Any], list[Any]]:
     """Run one episode per seed; returns (summary metrics, [(EpisodeResult, Path2D)])."""
-    from facl_nav.bench.metrics import is_goal_directed, run_episode, summarize
+    from facl_nav.evaluation import batch_policy, is_goal_directed, run_episodes, summarize
 
     env_id = getattr(env.spec, "id", None)
     goal_directed = is_goal_directed(env_id, env)
-
-    def policy(obs: np.ndarray) -> np.ndarray:
-        return agent.predict(obs, deterministic=deterministic)[0]
-
+    policy = batch_policy(agent, deterministic)
     runs = []
-    for seed in seeds:
-        result = run_episode(env, policy, seed, goal_directed)
+    for seed in seeds:  # one env, one episode at a time: its path is read after each
+        result = run_episodes([env], policy, [seed], goal_directed)[0]
         runs.append((result, _episode_path(env, result.outcome, f"seed {seed}: {result.outcome}")))
     return summarize([r for r, _ in runs], goal_directed), runs
 
@@ -270,10 +266,8 @@ def _path_monitor(env: gym.Env, path: Path) -> Any:
         def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
             obs, reward, terminated, truncated, info = super().step(action)
             if terminated or truncated:
-                outcome = (
-                    "success" if terminated and info.get("is_success")
-                    else "collision" if info.get("collision") else "timeout"
-                )  # fmt: skip
+                goal = self.unwrapped.task.uses_goal
+                outcome = episode_outcome(terminated, truncated, info, goal)
                 self.paths.append(
                     _episode_path(self, outcome, f"episode {len(self.paths) + 1} ({outcome})")
                 )
@@ -298,7 +292,7 @@ def _finish_training(
     ``summary.json`` and print the outcome; returns the summary."""
     from facl_nav.agents.plots import panels_of, plot_learning_curve, plot_trajectories
 
-    seeds = [EVAL_SEED_BASE + k for k in range(max(args.eval_episodes, 0))]
+    seeds = eval_seeds(max(args.eval_episodes, 0))
     metrics, runs = evaluate_agent(agent, eval_env, seeds) if seeds else ({}, [])
     eval_env.close()
 
@@ -441,7 +435,7 @@ def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> in
 
 def _evaluate_and_report(args: argparse.Namespace, agent: Any, env: gym.Env, env_id: str) -> int:
     """``facl-nav eval``'s common tail: K episodes, the printed rates, the optional JSON."""
-    seeds = [args.seed + k for k in range(args.episodes)]
+    seeds = eval_seeds(args.episodes, args.seed)
     metrics, _ = evaluate_agent(agent, env, seeds, deterministic=not args.stochastic)
     env.close()
     _print_metrics(f"{args.model} on {env_id}", metrics)

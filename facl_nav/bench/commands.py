@@ -32,8 +32,8 @@ from collections.abc import Callable
 
 from facl_nav.bench.agents import AGENTS
 from facl_nav.bench.backends import BACKENDS
-from facl_nav.bench.metrics import METRICS
 from facl_nav.cli_types import int_at_least
+from facl_nav.evaluation import METRICS
 from facl_nav.registration import ENV_SPECS
 
 

@@ -10,7 +10,7 @@ run again only if :func:`record_problem` finds nothing wrong with it:
 * its ``status`` is ``"ok"``;
 * it holds, well formed, everything the report reads (:func:`content_problem`): the
   evaluations (``evals``, non-empty, at increasing env steps from 0, every metric of
-  :data:`~facl_nav.bench.metrics.METRICS` a finite number or None), ``final`` (the last
+  :data:`~facl_nav.evaluation.METRICS` a finite number or None), ``final`` (the last
   evaluation), ``env_steps``, ``train_wall_time_s``, ``agent_info`` and ``hardware``.
 
 Anything else is run again; the sweep warns with a :class:`RecordWarning` saying why.
@@ -24,8 +24,8 @@ import numbers
 from pathlib import Path
 from typing import Any
 
-from facl_nav.bench.metrics import METRICS
 from facl_nav.bench.runner import RunSpec
+from facl_nav.evaluation import METRICS
 
 
 class RecordWarning(UserWarning):

@@ -31,9 +31,9 @@ from typing import Any
 import numpy as np
 
 from facl_nav.bench import stats
-from facl_nav.bench.metrics import METRICS
 from facl_nav.bench.records import record_problem
 from facl_nav.bench.runner import RunSpec, hardware_info
+from facl_nav.evaluation import METRICS
 
 #: Metrics of the final table: the evaluation metrics plus cost.
 FINAL_METRICS: dict[str, str] = {**METRICS, "env_steps": "steps", "train_wall_time_s": "s"}

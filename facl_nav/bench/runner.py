@@ -40,10 +40,15 @@ import numpy as np
 import facl_nav
 from facl_nav.agents.baselines import baseline_info
 from facl_nav.bench.agents import get_agent
-from facl_nav.bench.metrics import default_shortest_path_fn, evaluate, is_goal_directed
+from facl_nav.evaluation import (
+    EVAL_SEED_BASE,
+    batch_policy,
+    default_shortest_path_fn,
+    eval_seeds,
+    evaluate,
+    is_goal_directed,
+)
 
-#: First evaluation seed. Training seeds must be smaller, so the two never meet.
-EVAL_SEED_BASE = 1_000_000
 #: Bump when the meaning of a run record changes (part of the run id).
 RECORD_VERSION = 1
 
@@ -235,13 +240,10 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
     ]
     goal_directed = is_goal_directed(spec.env_id, eval_envs[0])
     shortest = default_shortest_path_fn() if goal_directed else None
-    eval_seeds = [spec.eval_seed_base + i for i in range(spec.eval_episodes)]
+    seeds = eval_seeds(spec.eval_episodes, spec.eval_seed_base)
     agent = entry.build(make_train_env, spec.seed, spec.env_id, spec.torch_threads)
 
-    def policy(obs_batch: np.ndarray) -> Any:
-        actions, _ = agent.predict(obs_batch, deterministic=True)
-        return actions
-
+    policy = batch_policy(agent)
     evals: list[dict[str, Any]] = []
     last_episodes: list[dict[str, Any]] = []
 
@@ -249,7 +251,7 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
         nonlocal last_episodes
         t = time.perf_counter()
         wall = clock.train_time() if wall is None else wall
-        metrics, last_episodes = evaluate(eval_envs, policy, eval_seeds, goal_directed, shortest)
+        metrics, last_episodes = evaluate(eval_envs, policy, seeds, goal_directed, shortest)
         evals.append({"env_steps": int(step), "wall_time_s": wall, **metrics})
         clock.eval_time += time.perf_counter() - t
 
@@ -272,7 +274,7 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
         "eval_wall_time_s": clock.eval_time,
         "goal_directed": goal_directed,
         "env_kwargs": kwargs,
-        "eval_seeds": eval_seeds,
+        "eval_seeds": seeds,
         "evals": evals,
         "final": evals[-1],
         "final_episodes": last_episodes,

@@ -1,12 +1,21 @@
-"""Evaluation episodes and their metrics: outcome rates, time to goal, SPL, return.
+"""The one evaluation of facl-nav: episodes, their outcome, their metrics, the seed convention.
 
-One evaluation runs a policy for one episode on each of a fixed list of *evaluation seeds*
-(``env.reset(seed=s)``), the episodes in lockstep on one env each so that the policy is
-called once per step for all of them. The seeds are the same for every agent, so every
-agent meets the same held-out scenarios (the seed draws the start, the goal and, on random
-maps, the map).
+Everything that evaluates a policy (``facl-nav train`` and ``eval``, ``facl-nav bench``,
+the scripts of ``benchmarks/``) goes through this module, so that they all decide an
+episode's outcome by one rule (:func:`episode_outcome`), draw held-out episodes from one
+seed convention (:data:`EVAL_SEED_BASE`, :func:`eval_seeds`) and summarise them one way
+(:func:`summarize`). It sits below both the agents and the benchmark and imports neither.
 
-Outcome of an episode, judged on the last step's ``info`` (the categories are exclusive):
+Seeds: evaluation episode ``k`` is ``env.reset(seed=EVAL_SEED_BASE + k)`` (100,000 + k).
+Training seeds are below :data:`EVAL_SEED_BASE`, so a training episode never meets an
+evaluation map. The seed draws the start, the goal and, on random maps, the map, so every
+agent meets the same held-out scenarios.
+
+An evaluation runs one episode per seed, the episodes in lockstep on one env each, so that
+the policy is called once per step for all of them (:func:`run_episodes`).
+
+Outcome of an episode, judged on the last step (:func:`episode_outcome`; the categories
+are exclusive):
 
 * goal-directed tasks (goal seeking, fused navigation):
   ``success`` if it terminated with ``info["is_success"]``; else ``collision`` if
@@ -14,7 +23,8 @@ Outcome of an episode, judged on the last step's ``info`` (the categories are ex
 * obstacle avoidance (no goal; ``is_success`` means "no collision so far"):
   ``collision`` if ``info["collision"]``; else ``success`` if it lasted to the time limit
   (truncated) with ``info["is_success"]``; else ``other``. Its timeout rate is therefore 0,
-  and time to goal and SPL are not defined (``None``).
+  and time to goal and SPL are not defined (``None``). Plots call its success "no
+  collision".
 
 Other metrics:
 
@@ -40,6 +50,13 @@ import numpy as np
 
 from facl_nav.envs.pioneer import CONTROL_PERIOD
 from facl_nav.registration import ENV_SPECS
+
+#: Seed of held-out evaluation episode 0 (episode k: ``EVAL_SEED_BASE + k``). Training
+#: seeds must be below it, so that they never equal an evaluation seed.
+EVAL_SEED_BASE = 100_000
+
+#: The outcomes an episode can have (:func:`episode_outcome`).
+OUTCOMES = ("success", "collision", "timeout", "other")
 
 #: Registered env ids of tasks that have no goal (success means surviving to the time
 #: limit) and of tasks that end at a goal, every version; read from the registration table.
@@ -78,6 +95,41 @@ class EpisodeResult:
     path_length_m: float
     shortest_path_m: float | None
     spl: float | None
+
+
+def eval_seeds(episodes: int, base: int = EVAL_SEED_BASE) -> list[int]:
+    """The reset seeds of ``episodes`` held-out episodes: ``base, base + 1, ...``."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 0:
+        raise ValueError(f"episodes must be an integer >= 0, got {episodes!r}")
+    return [base + k for k in range(episodes)]
+
+
+def episode_outcome(
+    terminated: bool, truncated: bool, info: Mapping[str, Any], goal_directed: bool
+) -> str:
+    """The outcome of an episode from its last step (the module docstring's rule): one of
+    :data:`OUTCOMES`."""
+    collision = bool(info.get("collision", False))
+    is_success = bool(info.get("is_success", False))
+    if goal_directed:
+        if terminated and is_success:
+            return "success"
+        if collision:
+            return "collision"
+        return "timeout" if truncated else "other"
+    if collision:
+        return "collision"
+    return "success" if truncated and is_success else "other"
+
+
+def batch_policy(agent: Any, deterministic: bool = True) -> Callable[[np.ndarray], Any]:
+    """``agent.predict`` (SB3's signature: FACL, SB3 models, the rule) as the batch policy
+    :func:`run_episodes` calls: observations stacked on axis 0 in, one action per row out."""
+
+    def policy(batch: np.ndarray) -> Any:
+        return agent.predict(batch, deterministic=deterministic)[0]
+
+    return policy
 
 
 def _field(obj: Any, name: str) -> Any:
@@ -164,24 +216,7 @@ class _Episode:
     def result(
         self, goal_directed: bool, shortest_path_fn: ShortestPathFn | None, dt: float
     ) -> EpisodeResult:
-        info = self.info
-        collision = bool(info.get("collision", False))
-        is_success = bool(info.get("is_success", False))
-        if goal_directed:
-            if self.terminated and is_success:
-                outcome = "success"
-            elif collision:
-                outcome = "collision"
-            elif self.truncated:
-                outcome = "timeout"
-            else:
-                outcome = "other"
-        elif collision:
-            outcome = "collision"
-        elif self.truncated and is_success:
-            outcome = "success"
-        else:
-            outcome = "other"
+        outcome = episode_outcome(self.terminated, self.truncated, self.info, goal_directed)
         shortest = spl = None
         if goal_directed and shortest_path_fn is not None:
             goal = _xy(_field(self.scenario, "goal"))
@@ -284,3 +319,25 @@ def evaluate(
         envs, batch_policy, seeds, goal_directed, shortest_path_fn, control_period_s
     )
     return summarize(episodes, goal_directed), [asdict(e) for e in episodes]
+
+
+def evaluate_env_id(
+    env_id: str,
+    policy: Policy,
+    episodes: int,
+    seed_base: int = EVAL_SEED_BASE,
+    shortest_path_fn: ShortestPathFn | None = None,
+    **env_kwargs: Any,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """:func:`evaluate` on ``episodes`` fresh ``gym.make(env_id, **env_kwargs)`` envs, one
+    per held-out seed (:func:`eval_seeds` from ``seed_base``); the envs are closed after."""
+    seeds = eval_seeds(episodes, seed_base)
+    if not seeds:
+        raise ValueError("an evaluation needs at least one episode")
+    envs = [gym.make(env_id, **env_kwargs) for _ in seeds]
+    try:
+        goal_directed = is_goal_directed(env_id, envs[0])
+        return evaluate(envs, policy, seeds, goal_directed, shortest_path_fn)
+    finally:
+        for env in envs:
+            env.close()
