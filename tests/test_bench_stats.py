@@ -117,3 +117,41 @@ def test_probability_of_improvement_interval() -> None:
     assert iv.n == 2
     with pytest.raises(ValueError, match="strata"):
         stats.probability_of_improvement_ci([[1.0]], [[1.0], [2.0]])
+
+
+def test_bootstrap_keeps_never_as_infinity_when_asked() -> None:
+    inf = np.inf
+    # Dropped by default (an undefined score), kept with keep_inf (never reached).
+    assert stats.stratified_bootstrap_ci([[1.0, 3.0, inf]], statistic=np.mean).n == 2
+    kept = stats.stratified_bootstrap_ci([[10.0, 20.0, 30.0, 40.0, inf]], keep_inf=True, seed=1)
+    assert kept.n == 5
+    assert kept.point == pytest.approx(30.0)  # IQM of 10..40, inf: the mean of 20, 30, 40
+    assert 10.0 <= kept.low <= kept.point and kept.high == inf
+    # More than a quarter never: the IQM is infinite; so is every resample's if all are.
+    assert stats.stratified_bootstrap_ci([[1.0, 2.0, inf, inf]], keep_inf=True).point == inf
+    never = stats.stratified_bootstrap_ci([[inf, inf]], keep_inf=True)
+    assert (never.point, never.low, never.high, never.n) == (inf, inf, inf, 2)
+    assert never.to_dict() == {"point": None, "low": None, "high": None, "n": 2}
+    assert never.to_dict(infinite="never") == {
+        "point": "never", "low": "never", "high": "never", "n": 2
+    }  # fmt: skip
+    # NaN is still dropped; -inf is not a score.
+    assert stats.stratified_bootstrap_ci([[1.0, np.nan, inf]], keep_inf=True).n == 2
+    with pytest.raises(ValueError, match="-inf"):
+        stats.stratified_bootstrap_ci([[1.0, -inf]], keep_inf=True)
+
+
+def test_bootstrap_with_finite_scores_is_the_same_with_keep_inf() -> None:
+    sample = np.random.default_rng(5).normal(size=9)
+    assert stats.stratified_bootstrap_ci([sample], seed=2) == stats.stratified_bootstrap_ci(
+        [sample], seed=2, keep_inf=True
+    )
+
+
+def test_percentile_interval_with_infinite_resamples() -> None:
+    # Order statistics 1, 2, inf: the 0.25 quantile lies between 1 and 2 (numpy's linear
+    # rule: 1.5), the 0.75 quantile between 2 and inf (inf, where numpy gives NaN).
+    boot = np.array([2.0, np.inf, 1.0])
+    assert stats._percentile_interval(boot, 0.5) == (1.5, np.inf)
+    finite = np.array([3.0, 1.0, 2.0, 4.0])
+    assert stats._percentile_interval(finite, 0.5) == tuple(np.quantile(finite, [0.25, 0.75]))

@@ -2,6 +2,17 @@
 
 For each env and agent, across seeds (each seed one run):
 
+* time to competence (``summary["competence"]``, the first table of report.md): the env
+  steps and the training wall time (s) at which the held-out success rate first reaches
+  each of :data:`COMPETENCE_THRESHOLDS` (per run, the first evaluation whose success rate
+  is at least the threshold, :func:`time_to_competence`), as IQM with a 95 %
+  stratified-bootstrap interval, and how many seeds reached it. A run that never reaches
+  it counts as ``+inf`` in the statistics, so the IQM is infinite when more than a quarter
+  of the seeds (with fewer than 4 seeds: any) never do, and so may be an interval's upper
+  end. In summary.json an infinite value is the string :data:`NEVER` (``"never"``);
+  ``null`` still means "no value" (no run, or the metric is undefined). An agent that does
+  not learn (the rule) is evaluated once, at step 0: it reaches a threshold at step 0 or
+  never;
 * final table: the IQM and 95 % stratified-bootstrap interval of every metric at the final
   evaluation (success, collision and timeout rates, mean time to goal, SPL, mean return),
   plus the env steps and training wall time;
@@ -41,6 +52,17 @@ FINAL_METRICS: dict[str, str] = {**METRICS, "env_steps": "steps", "train_wall_ti
 POI_METRICS = ("success_rate", "spl", "mean_return")
 #: Metrics drawn as learning curves.
 CURVE_METRICS = ("success_rate", "spl", "mean_return")
+#: Held-out success rates (fractions in [0, 1]) whose first reaching is timed.
+COMPETENCE_THRESHOLDS: tuple[float, ...] = (0.8, 0.9)
+#: The evaluation metric that time to competence is measured on.
+COMPETENCE_METRIC = "success_rate"
+#: Cost keys of time to competence -> the evaluation entry's key they are read from:
+#: env steps, and training wall time in seconds (evaluation time excluded).
+COMPETENCE_COSTS: dict[str, str] = {"env_steps": "env_steps", "train_wall_time_s": "wall_time_s"}
+#: Final metrics shown next to time to competence.
+COMPETENCE_FINAL = ("success_rate", "collision_rate", "spl")
+#: How summary.json and report.md write a time never reached (``+inf`` in the statistics).
+NEVER = "never"
 
 LABELS = {
     "success_rate": "success",
@@ -62,6 +84,63 @@ def _final_value(record: dict[str, Any], metric: str) -> float:
     if metric in ("env_steps", "train_wall_time_s"):
         return _value(record.get(metric))
     return _value(record["final"].get(metric))
+
+
+def threshold_key(threshold: float) -> str:
+    """The summary.json key of a threshold: ``0.8`` -> ``"0.8"``."""
+    return f"{threshold:g}"
+
+
+def time_to_competence(record: dict[str, Any], threshold: float) -> dict[str, float]:
+    """The cost of a run's first evaluation whose success rate is at least ``threshold``.
+
+    Returns ``{"env_steps": steps, "train_wall_time_s": seconds}`` (the keys of
+    :data:`COMPETENCE_COSTS`), each ``+inf`` if no evaluation of ``record["evals"]``
+    reaches it (see :func:`facl_nav.bench.stats.first_reach`).
+    """
+    evals = record["evals"]
+    values = [e.get(COMPETENCE_METRIC) for e in evals]
+    return {
+        cost: stats.first_reach([float(e[key]) for e in evals], values, threshold)
+        for cost, key in COMPETENCE_COSTS.items()
+    }
+
+
+def _never(x: float, cost: str) -> float | int | str:
+    """A run's cost as JSON: :data:`NEVER` for ``+inf``, else env steps as an integer and
+    seconds as a float."""
+    if x == float("inf"):
+        return NEVER
+    return int(x) if cost == "env_steps" else x
+
+
+def competence_of(
+    recs: Sequence[dict[str, Any]], reps: int = stats.DEFAULT_REPS, seed: int = 0
+) -> dict[str, Any]:
+    """Time to competence of one agent on one env, from its runs' records (one per seed).
+
+    Per threshold key (:func:`threshold_key`): ``reached`` (seeds that reached it), and
+    per cost of :data:`COMPETENCE_COSTS` the IQM interval dict (``point``, ``low``,
+    ``high``: a number, :data:`NEVER`, or ``None`` when there is no run; ``n``: runs) and
+    ``per_seed`` (one ``{"seed", "env_steps", "train_wall_time_s"}`` per run).
+    """
+    out: dict[str, Any] = {}
+    for threshold in COMPETENCE_THRESHOLDS:
+        times = [time_to_competence(r, threshold) for r in recs]
+        entry: dict[str, Any] = {
+            "reached": sum(t["env_steps"] != float("inf") for t in times),
+            "n_seeds": len(recs),
+        }
+        for cost in COMPETENCE_COSTS:
+            entry[cost] = stats.stratified_bootstrap_ci(
+                [[t[cost] for t in times]], reps=reps, seed=seed, keep_inf=True
+            ).to_dict(infinite=NEVER)
+        entry["per_seed"] = [
+            {"seed": r["spec"]["seed"], **{c: _never(t[c], c) for c in COMPETENCE_COSTS}}
+            for r, t in zip(recs, times, strict=True)
+        ]
+        out[threshold_key(threshold)] = entry
+    return out
 
 
 def _group(
@@ -139,11 +218,24 @@ def summarize(
 
     final: dict[str, Any] = {}
     curves: dict[str, Any] = {}
+    competence: dict[str, Any] = {
+        "metric": COMPETENCE_METRIC,
+        "thresholds": list(COMPETENCE_THRESHOLDS),
+        "never": NEVER,
+        "by_env": {},
+    }
     for env_id in env_ids:
         final[env_id] = {}
         curves[env_id] = {}
+        competence["by_env"][env_id] = {}
         for agent in agents:
             recs = grouped.get(env_id, {}).get(agent, [])
+            competence["by_env"][env_id][agent] = {
+                "n_seeds": len(recs),
+                "seeds": [r["spec"]["seed"] for r in recs],
+                "evaluations": max((len(r["evals"]) for r in recs), default=0),
+                "thresholds": competence_of(recs, reps, seed),
+            }
             final[env_id][agent] = {
                 "n_seeds": len(recs),
                 "seeds": [r["spec"]["seed"] for r in recs],
@@ -216,6 +308,7 @@ def summarize(
             "failed": failed,
             "missing": missing,
         },
+        "competence": competence,
         "final": final,
         "aggregate": aggregate,
         "probability_of_improvement": poi,
@@ -235,6 +328,85 @@ def _fmt(iv: dict[str, Any], metric: str) -> str:
     return f"{p:.2f} [{lo:.2f}, {hi:.2f}]"
 
 
+def _time_unit(x: float) -> tuple[str, float, int]:
+    """The unit a duration of ``x`` seconds is written in: (name, seconds, decimals)."""
+    if x < 1.0:
+        return "s", 1.0, 2
+    if x < 60.0:
+        return "s", 1.0, 1
+    if x < 3600.0:
+        return "min", 60.0, 1
+    return "h", 3600.0, 2
+
+
+def format_seconds(x: float) -> str:
+    """A duration in seconds as text: ``0.15 s``, ``42.0 s``, ``3.5 min``, ``1.20 h``."""
+    name, scale, decimals = _time_unit(x)
+    return f"{x / scale:.{decimals}f} {name}"
+
+
+def _fmt_competence(iv: dict[str, Any], cost: str) -> str:
+    """``IQM [low, high]`` of a cost (wall time in the unit of its largest finite value),
+    :data:`NEVER` for an infinite value, ``n/a`` without runs."""
+    if iv.get("point") is None:
+        return "n/a"
+    values = [iv["point"], iv["low"], iv["high"]]
+    finite = [float(v) for v in values if v != NEVER]
+    if not finite:
+        return NEVER
+    if cost == "env_steps":
+        texts = [NEVER if v == NEVER else f"{v:,.0f}" for v in values]
+        unit = ""
+    else:
+        name, scale, decimals = _time_unit(max(finite))
+        texts = [NEVER if v == NEVER else f"{v / scale:.{decimals}f}" for v in values]
+        unit = f" {name}"
+    point, low, high = texts
+    if iv["point"] == NEVER:  # an infinite IQM: the interval's top is never too
+        return f"{NEVER} [{low}{unit}, {NEVER}]"
+    return f"{point} [{low}, {high}]{unit}"
+
+
+def competence_markdown(summary: dict[str, Any], heading: str = "##") -> list[str]:
+    """The time-to-competence section of report.md (its lines; none for a summary written
+    before it existed): one row per env and agent."""
+    comp = summary.get("competence")
+    if not comp:
+        return []
+    keys = [threshold_key(t) for t in comp["thresholds"]]
+    label = LABELS.get(comp["metric"], comp["metric"])
+    lines = [
+        f"{heading} Time to competence",
+        "",
+        f"The first evaluation at which the held-out {label} rate (deterministic policy) "
+        f"reaches {' and '.join(keys)}: its env steps and training wall time, IQM across "
+        "seeds [95 % stratified-bootstrap interval]; *reached*: the seeds that got there. A "
+        "seed that never gets there counts as never (infinitely late): the IQM is never when "
+        "more than a quarter of the seeds (with fewer than 4 seeds: any) never get there. "
+        "The resolution is the evaluation interval. An agent that does not learn (the rule) "
+        "is evaluated once, at step 0: it is competent from the start or never. The last "
+        "columns are at the final evaluation.",
+        "",
+    ]
+    head = ["env", "agent", "seeds"]
+    for k in keys:
+        head += [f"≥ {k}: reached", f"≥ {k}: env steps", f"≥ {k}: wall time"]
+    head += [f"final {LABELS[m]}" for m in COMPETENCE_FINAL]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for env_id, by_agent in comp["by_env"].items():
+        for agent, row in by_agent.items():
+            cells = [env_id, agent, str(row["n_seeds"])]
+            for k in keys:
+                t = row["thresholds"][k]
+                cells += [f"{t['reached']}/{t['n_seeds']}"]
+                cells += [_fmt_competence(t[c], c) for c in COMPETENCE_COSTS]
+            fin = summary["final"][env_id][agent]
+            cells += [_fmt(fin[m], m) for m in COMPETENCE_FINAL]
+            lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    return lines
+
+
 def render_markdown(
     summary: dict[str, Any],
     plots: Sequence[str | Path] = (),
@@ -242,14 +414,15 @@ def render_markdown(
     level: int = 1,
     image_dir: str = "",
 ) -> str:
-    """report.md: configuration, final tables, aggregate, probability of improvement, plots.
+    """report.md: time to competence, configuration, final tables, aggregate, probability
+    of improvement, plots.
 
     ``level`` is the heading level of the title (sections are one deeper); plots are linked
     as ``image_dir + file name``.
     """
     h1 = "#" * level
     h2 = "#" * (level + 1)
-    lines = [f"{h1} {title}", ""]
+    lines = [f"{h1} {title}", "", *competence_markdown(summary, h2)]
     if summary.get("command"):
         lines += ["Command:", "", "```", summary["command"], "```", ""]
     cfg = summary.get("config", {})

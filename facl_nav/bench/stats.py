@@ -15,12 +15,18 @@ Conventions
   percentile interval of the bootstrap distribution.
 * NaN scores (for example the mean time to goal of a run that never reached the goal) are
   dropped before anything is computed; a stratum left empty is ignored.
+* With ``keep_inf=True`` a score of ``+inf`` stands for an event that never happened (the
+  env steps to a success rate a run never reached, :func:`first_reach`) and is kept: it
+  sorts above every finite score, so the IQM is ``+inf`` when more than a quarter of the
+  runs never got there, and an interval's upper end is ``+inf`` when enough resamples are.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 from scipy import stats as _sps
@@ -40,12 +46,13 @@ class Interval:
     high: float
     n: int
 
-    def to_dict(self) -> dict:
-        """The interval as a JSON-friendly dict (NaN becomes ``None``)."""
+    def to_dict(self, infinite: Any = None) -> dict:
+        """The interval as a JSON-friendly dict: NaN becomes ``None``, ``+inf`` becomes
+        ``infinite`` (default ``None`` too; the report passes ``"never"``)."""
         out = asdict(self)
         for key, value in out.items():
             if isinstance(value, float) and not np.isfinite(value):
-                out[key] = None
+                out[key] = infinite if value == math.inf else None
         return out
 
 
@@ -57,15 +64,59 @@ def iqm(x: np.ndarray | Sequence[float], axis: int | None = None) -> float | np.
     return _sps.trim_mean(np.asarray(x, dtype=float), proportiontocut=0.25, axis=axis)
 
 
-def _clean_strata(scores: Sequence[np.ndarray | Sequence[float]]) -> list[np.ndarray]:
-    """Each stratum as a float array with NaNs removed; empty strata are dropped."""
+def first_reach(xs: Sequence[float], values: Sequence[float | None], threshold: float) -> float:
+    """The first ``xs[i]`` at which ``values[i] >= threshold``; ``+inf`` if there is none.
+
+    ``xs`` is where each value was measured, in increasing order (env steps, or training
+    wall time in seconds); ``values`` the measurements (a success rate in [0, 1], say).
+    A ``None`` or NaN value does not reach the threshold. Example: the env steps at which
+    a run's held-out success rate first reaches 0.8 is
+    ``first_reach([e["env_steps"] for e in evals], [e["success_rate"] for e in evals], 0.8)``.
+    """
+    if len(xs) != len(values):
+        raise ValueError(f"xs and values differ in length ({len(xs)} != {len(values)})")
+    for x, v in zip(xs, values, strict=True):
+        if v is not None and not math.isnan(v) and v >= threshold:
+            return float(x)
+    return math.inf
+
+
+def _clean_strata(
+    scores: Sequence[np.ndarray | Sequence[float]], keep_inf: bool = False
+) -> list[np.ndarray]:
+    """Each stratum as a float array with NaNs (and infinities, unless ``keep_inf``: then
+    ``+inf`` is kept and ``-inf`` is an error) removed; empty strata are dropped."""
     out = []
     for s in scores:
         a = np.asarray(s, dtype=float).ravel()
-        a = a[np.isfinite(a)]
+        if keep_inf:
+            if np.any(a == -np.inf):
+                raise ValueError("-inf is not a score (keep_inf keeps +inf: never reached)")
+            a = a[~np.isnan(a)]
+        else:
+            a = a[np.isfinite(a)]
         if a.size:
             out.append(a)
     return out
+
+
+def _percentile_interval(boot: np.ndarray, confidence: float) -> tuple[float, float]:
+    """The ``confidence`` percentile interval of the bootstrap values ``boot`` (numpy's
+    linear interpolation between order statistics; an end that puts any weight on a
+    ``+inf`` value is ``+inf``, where numpy would give NaN)."""
+    alpha = 1.0 - confidence
+    qs = (alpha / 2.0, 1.0 - alpha / 2.0)
+    if np.all(np.isfinite(boot)):
+        low, high = np.quantile(boot, qs)
+        return float(low), float(high)
+    s = np.sort(boot)
+    ends = []
+    for q in qs:
+        h = (s.size - 1) * q
+        i, j = math.floor(h), math.ceil(h)
+        t = h - i
+        ends.append(float(s[i]) if t == 0 or s[i] == s[j] else float(s[i] + (s[j] - s[i]) * t))
+    return ends[0], ends[1]
 
 
 def stratified_bootstrap_ci(
@@ -74,6 +125,7 @@ def stratified_bootstrap_ci(
     reps: int = DEFAULT_REPS,
     confidence: float = DEFAULT_CONFIDENCE,
     seed: int = 0,
+    keep_inf: bool = False,
 ) -> Interval:
     """Point estimate and stratified-bootstrap percentile interval of ``statistic``.
 
@@ -84,15 +136,17 @@ def stratified_bootstrap_ci(
         reps: number of bootstrap resamples.
         confidence: confidence level of the interval, in (0, 1).
         seed: seed of the resampling generator (the result is deterministic).
+        keep_inf: keep ``+inf`` scores ("never reached", see the module docstring)
+            instead of dropping them; ``statistic`` must handle them (the IQM does).
 
     Returns:
-        An :class:`Interval`; all NaN with ``n == 0`` if there is no finite score.
+        An :class:`Interval`; all NaN with ``n == 0`` if there is no score left.
     """
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     if reps < 1:
         raise ValueError(f"reps must be a positive integer, got {reps}")
-    strata = _clean_strata(scores)
+    strata = _clean_strata(scores, keep_inf)
     if not strata:
         return NAN_INTERVAL
     pooled = np.concatenate(strata)
@@ -100,9 +154,8 @@ def stratified_bootstrap_ci(
     rng = np.random.default_rng(seed)
     resampled = [s[rng.integers(0, s.size, size=(reps, s.size))] for s in strata]
     boot = np.asarray(statistic(np.concatenate(resampled, axis=1), axis=1), dtype=float)
-    alpha = 1.0 - confidence
-    low, high = np.quantile(boot, [alpha / 2.0, 1.0 - alpha / 2.0])
-    return Interval(point, float(low), float(high), int(pooled.size))
+    low, high = _percentile_interval(boot, confidence)
+    return Interval(point, low, high, int(pooled.size))
 
 
 def _poi_one(x: np.ndarray, y: np.ndarray) -> np.ndarray:
