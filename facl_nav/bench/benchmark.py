@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -59,9 +59,9 @@ def write_outputs(
 def run_benchmark(
     env_ids: Sequence[str],
     agents: Sequence[str],
-    seeds: Iterable[int],
-    steps: int,
-    eval_every: int,
+    seeds: Iterable[int] | Mapping[str, Iterable[int]],
+    steps: int | Mapping[str, int],
+    eval_every: int | None,
     eval_episodes: int,
     out: str | Path,
     scenario: str | None = None,
@@ -72,6 +72,8 @@ def run_benchmark(
     bootstrap_reps: int = stats.DEFAULT_REPS,
     progress: bool = True,
     command: str | None = None,
+    eval_points: int | None = None,
+    final_episodes: int | None = None,
 ) -> BenchmarkOutcome:
     """Run (or resume) the sweep and write its outputs; see :mod:`facl_nav.bench.sweep`.
 
@@ -80,19 +82,29 @@ def run_benchmark(
     by the next call with the same arguments. A stored record that is not reused (see
     :mod:`facl_nav.bench.records`) is run again with a warning; the summary's
     ``rejected_records`` maps its run id to the reason.
+
+    ``seeds`` and ``steps`` are one value for every agent or a mapping agent -> value;
+    ``eval_every`` or ``eval_points`` sets the evaluations (:func:`~facl_nav.bench.sweep.
+    plan_runs`); ``final_episodes`` the episodes of the last one.
     """
-    seeds = list(seeds)
+    seeds = {a: list(v) for a, v in seeds.items()} if isinstance(seeds, Mapping) else list(seeds)
     specs = plan_runs(
-        env_ids, agents, seeds, steps, eval_every, eval_episodes, scenario, torch_threads
-    )
+        env_ids, agents, seeds, steps, eval_every, eval_episodes, scenario, torch_threads,
+        final_episodes, eval_points,
+    )  # fmt: skip
+    last = final_episodes or eval_episodes
     config = {
         "envs": list(env_ids),
         "agents": list(agents),
         "seeds": seeds,
-        "steps": steps,
-        "eval_every": eval_every,
+        "steps": dict(steps) if isinstance(steps, Mapping) else steps,
+        "eval_every": eval_every
+        if eval_every is not None
+        else {a: s.eval_every for s in specs for a in [s.agent]},
+        "eval_points": eval_points,
         "eval_episodes": eval_episodes,
-        "eval_seeds": f"{specs[0].eval_seed_base} .. {specs[0].eval_seed_base + eval_episodes - 1}"
+        "final_episodes": last,
+        "eval_seeds": f"{specs[0].eval_seed_base} .. {specs[0].eval_seed_base + last - 1}"
         if specs
         else None,
         "scenario": scenario,

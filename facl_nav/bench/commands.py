@@ -84,6 +84,47 @@ def nonnegative_int(text: str) -> int:
     return int_at_least(text, 0, "an integer >= 0")
 
 
+#: The key of a per-agent value that stands for every agent not named.
+ANY_AGENT = "*"
+
+
+def per_agent_int(text: str) -> dict[str, int]:
+    """argparse type: a positive integer for every agent (``1000000``), one per agent
+    (``facl=1000000,dqn=300000``) or both (``1000000,dqn=300000``: DQN 300,000, every other
+    agent 1,000,000). Returns agent -> value, :data:`ANY_AGENT` for the bare number."""
+    out: dict[str, int] = {}
+    for item in (t.strip() for t in text.split(",")):
+        if not item:
+            raise argparse.ArgumentTypeError(f"empty item in {text!r}")
+        name, sep, number = item.rpartition("=")
+        name = name.strip() if sep else ANY_AGENT
+        if name in out:
+            raise argparse.ArgumentTypeError(f"{name!r} given twice in {text!r}")
+        if sep and name not in AGENTS:
+            raise argparse.ArgumentTypeError(
+                f"unknown agent {name!r} in {text!r}; allowed: {', '.join(AGENTS)}"
+            )
+        out[name] = positive_int(number.strip())
+    return out
+
+
+def resolve_per_agent(values: dict[str, int], agents: list[str], option: str) -> dict[str, int]:
+    """agent -> value for the agents of the run; ValueError names an agent without one or a
+    value for an agent that is not run."""
+    extra = [a for a in values if a != ANY_AGENT and a not in agents]
+    if extra:
+        raise ValueError(f"{option} names {', '.join(extra)}, not in --agents")
+    missing = [a for a in agents if a not in values and ANY_AGENT not in values]
+    if missing:
+        raise ValueError(f"{option} has no value for {', '.join(missing)} (give N or AGENT=N)")
+    return {a: values.get(a, values.get(ANY_AGENT, 0)) for a in agents}
+
+
+def format_per_agent(values: dict[str, int]) -> str:
+    """The inverse of :func:`per_agent_int` (the canonical command line)."""
+    return ",".join(str(v) if k == ANY_AGENT else f"{k}={v}" for k, v in values.items())
+
+
 def _choice_list(
     allowed: tuple[str, ...], what: str, groups: dict[str, tuple[str, ...]] | None = None
 ) -> Callable[[str], list[str]]:
@@ -180,7 +221,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         + ". The probability of improvement compares facl (or, if it is not listed, the first"
         " agent) with each other agent. ppo, dqn, a2c and sac need the 'baselines' extra",
     )
-    p.add_argument("--seeds", type=positive_int, default=5, help="number of training seeds")
+    p.add_argument(
+        "--seeds",
+        type=per_agent_int,
+        default={ANY_AGENT: 5},
+        metavar="N[,AGENT=N...]",
+        help="number of training seeds, for every agent (N) or per agent "
+        "(e.g. 10,ppo=5,dqn=5: 5 for PPO and DQN, 10 for the others); default 5",
+    )
     p.add_argument(
         "--seed-offset",
         type=nonnegative_int,
@@ -188,19 +236,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="first training seed; the seeds are OFFSET .. OFFSET+N-1",
     )
     p.add_argument(
-        "--steps", type=positive_int, required=True, help="env-step budget per run (required)"
+        "--steps",
+        type=per_agent_int,
+        required=True,
+        metavar="N[,AGENT=N...]",
+        help="env-step budget per run (required), for every agent (N) or per agent "
+        "(e.g. 1000000,dqn=300000)",
     )
-    p.add_argument(
+    when = p.add_mutually_exclusive_group(required=True)
+    when.add_argument(
         "--eval-every",
         type=positive_int,
-        required=True,
-        help="env steps between evaluations, also made at 0 and at the end (required)",
+        help="env steps between evaluations, also made at 0 and at the end "
+        "(this or --eval-points is required)",
+    )
+    when.add_argument(
+        "--eval-points",
+        type=positive_int,
+        help="evaluations per run after the one at step 0, whatever its budget: every "
+        "budget // N env steps, and at the end",
     )
     p.add_argument(
         "--eval-episodes",
         type=positive_int,
         default=10,
-        help="evaluation episodes, one per held-out evaluation seed",
+        help="evaluation episodes, one per held-out evaluation seed (100000, 100001, ...)",
+    )
+    p.add_argument(
+        "--final-episodes",
+        type=positive_int,
+        default=None,
+        help="episodes of the last evaluation (at least --eval-episodes; default the same)",
     )
     p.add_argument(
         "--out", required=True, metavar="DIR", help="output directory; rerun to resume (required)"
@@ -249,10 +315,15 @@ def canonical_command(args: argparse.Namespace) -> str:
         "facl-nav", "bench",
         "--env", ",".join(args.env),
         "--agents", ",".join(args.agents),
-        "--seeds", str(args.seeds),
-        "--steps", str(args.steps),
-        "--eval-every", str(args.eval_every),
+        "--seeds", format_per_agent(args.seeds),
+        "--steps", format_per_agent(args.steps),
+        *(
+            ["--eval-every", str(args.eval_every)]
+            if args.eval_every is not None
+            else ["--eval-points", str(args.eval_points)]
+        ),
         "--eval-episodes", str(args.eval_episodes),
+        *([] if args.final_episodes is None else ["--final-episodes", str(args.final_episodes)]),
         "--out", args.out,
     ]  # fmt: skip
     if args.seed_offset:
@@ -286,16 +357,28 @@ def run_bench(args: argparse.Namespace) -> int:
     from facl_nav.bench.sweep import plan_runs
 
     try:
-        plan_runs(args.env, args.agents, [0], args.steps, args.eval_every, 1)
+        steps = resolve_per_agent(args.steps, args.agents, "--steps")
+        counts = resolve_per_agent(args.seeds, args.agents, "--seeds")
+        if args.final_episodes is not None and args.final_episodes < args.eval_episodes:
+            raise ValueError(
+                f"--final-episodes ({args.final_episodes}) must be at least --eval-episodes "
+                f"({args.eval_episodes})"
+            )
+        seeds = {a: list(range(args.seed_offset, args.seed_offset + n)) for a, n in counts.items()}
+        plan_runs(
+            args.env, args.agents, seeds, steps, args.eval_every, 1, eval_points=args.eval_points
+        )
     except ValueError as exc:
         parser.error(str(exc))
     outcome = run_benchmark(
         env_ids=args.env,
         agents=args.agents,
-        seeds=range(args.seed_offset, args.seed_offset + args.seeds),
-        steps=args.steps,
+        seeds=seeds,
+        steps=steps,
         eval_every=args.eval_every,
+        eval_points=args.eval_points,
         eval_episodes=args.eval_episodes,
+        final_episodes=args.final_episodes,
         out=args.out,
         scenario=args.scenario,
         backend=args.backend,

@@ -13,9 +13,11 @@ Fairness, per run:
   them), and SB3 is stopped exactly at the budget;
 * the evaluations run at env steps 0, ``eval_every``, ``2 * eval_every``, ... and at the
   end, on separate evaluation envs, one episode per evaluation seed ``eval_seed_base + i``
-  (i < ``eval_episodes``), with the agent's deterministic ``predict`` (called on the batch
-  of the episodes still running, one env each). Evaluation seeds are the same for every
-  agent and disjoint from the training seeds (which must be below ``eval_seed_base``);
+  (i < ``eval_episodes``; at the end i < ``final_episodes``, the first ``eval_episodes``
+  of them the same as before), with the agent's deterministic ``predict`` (called on the
+  batch of the episodes still running, one env each), through :mod:`facl_nav.evaluation`.
+  Evaluation seeds are the same for every agent and disjoint from the training seeds
+  (which must be below ``eval_seed_base``);
 * wall time is training time only: the time spent evaluating is subtracted.
 """
 
@@ -49,8 +51,9 @@ from facl_nav.evaluation import (
     is_goal_directed,
 )
 
-#: Bump when the meaning of a run record changes (part of the run id).
-RECORD_VERSION = 1
+#: Bump when the meaning of a run record changes (part of the run id). 2: one evaluation
+#: module (seeds from 100,000), ``final_episodes``.
+RECORD_VERSION = 2
 
 ProgressFn = Callable[[int], None]
 
@@ -68,17 +71,32 @@ class RunSpec:
     scenario: str | None = None
     eval_seed_base: int = EVAL_SEED_BASE
     torch_threads: int = 1
+    #: Episodes of the last evaluation (None: ``eval_episodes``); at least ``eval_episodes``.
+    final_episodes: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes", "torch_threads"):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        final = self.final_episodes
+        if final is not None and (
+            isinstance(final, bool) or not isinstance(final, int) or final < self.eval_episodes
+        ):
+            raise ValueError(
+                f"final_episodes must be an integer >= eval_episodes ({self.eval_episodes}) "
+                f"or None, got {final!r}"
+            )
         if not 0 <= self.seed < self.eval_seed_base:
             raise ValueError(
                 f"training seed must be in [0, {self.eval_seed_base}) so that it never equals "
                 f"an evaluation seed, got {self.seed}"
             )
+
+    @property
+    def last_episodes(self) -> int:
+        """Episodes of the last evaluation."""
+        return self.eval_episodes if self.final_episodes is None else self.final_episodes
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as plain data (what a worker process receives)."""
@@ -236,33 +254,35 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
 
     eval_envs = [
         entry.wrap_eval_env(gym.make(spec.env_id, **kwargs), spec.env_id)
-        for _ in range(spec.eval_episodes)
+        for _ in range(spec.last_episodes)
     ]
     goal_directed = is_goal_directed(spec.env_id, eval_envs[0])
     shortest = default_shortest_path_fn() if goal_directed else None
     seeds = eval_seeds(spec.eval_episodes, spec.eval_seed_base)
+    last_seeds = eval_seeds(spec.last_episodes, spec.eval_seed_base)
     agent = entry.build(make_train_env, spec.seed, spec.env_id, spec.torch_threads)
 
     policy = batch_policy(agent)
     evals: list[dict[str, Any]] = []
     last_episodes: list[dict[str, Any]] = []
 
-    def do_eval(step: int, wall: float | None = None) -> None:
+    def do_eval(step: int, wall: float | None = None, last: bool = False) -> None:
         nonlocal last_episodes
         t = time.perf_counter()
         wall = clock.train_time() if wall is None else wall
-        metrics, last_episodes = evaluate(eval_envs, policy, seeds, goal_directed, shortest)
+        run = last_seeds if last else seeds
+        metrics, last_episodes = evaluate(eval_envs, policy, run, goal_directed, shortest)
         evals.append({"env_steps": int(step), "wall_time_s": wall, **metrics})
         clock.eval_time += time.perf_counter() - t
 
     clock.on_eval = do_eval
     clock.start()
-    do_eval(0)
+    do_eval(0, last=not entry.learns)
     entry.learn(agent, spec.steps)
     train_time = clock.train_time()
     clock.flush()
     if entry.learns and (evals[-1]["env_steps"] != clock.count or clock.count == 0):
-        do_eval(clock.count, train_time)
+        do_eval(clock.count, train_time, last=True)
     for env in eval_envs:
         env.close()
     # SB3 models: their hyperparameters and torch thread count (baselines.baseline_info).
@@ -275,6 +295,7 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
         "goal_directed": goal_directed,
         "env_kwargs": kwargs,
         "eval_seeds": seeds,
+        "final_eval_seeds": last_seeds,
         "evals": evals,
         "final": evals[-1],
         "final_episodes": last_episodes,

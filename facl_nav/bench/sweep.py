@@ -6,6 +6,11 @@ Layout of an output directory ``DIR``::
     DIR/summary.json         statistics over the runs (see :mod:`facl_nav.bench.report`)
     DIR/report.md            the tables, with the PNG plots embedded
     DIR/*.png                the plots
+    DIR/progress.json        runs done and the estimated time left, after each run
+
+Progress: a bar of runs (with the estimated time left, :class:`TimeLeft`) and one of env
+steps, and a line per finished run; ``progress.json`` holds the same for a sweep that runs
+in the background.
 
 Resuming: a run whose record file passes :func:`facl_nav.bench.records.record_problem`
 (it parses whole, its run id, spec and identity are this run's, its status is ``"ok"``,
@@ -23,8 +28,9 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import time
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,46 +48,143 @@ from facl_nav.bench.records import (
 )
 from facl_nav.bench.runner import RunSpec
 
+#: A value for every agent, or one per agent (``{"ppo": 1_000_000, "dqn": 300_000}``).
+PerAgent = int | Mapping[str, int]
+
+
+def per_agent(value: Any, agents: Sequence[str], what: str) -> dict[str, Any]:
+    """``value`` for each agent: a mapping must name every agent and no other."""
+    if not isinstance(value, Mapping):
+        return {agent: value for agent in agents}
+    missing = [a for a in agents if a not in value]
+    extra = [a for a in value if a not in agents]
+    if missing or extra:
+        parts = [f"no {what} for {', '.join(missing)}"] if missing else []
+        parts += [f"{what} for agents not run: {', '.join(extra)}"] if extra else []
+        raise ValueError(f"{'; '.join(parts)} (agents: {', '.join(agents)})")
+    return {agent: value[agent] for agent in agents}
+
+
+def eval_interval(steps: int, eval_every: int | None, eval_points: int | None) -> int:
+    """Env steps between evaluations: ``eval_every``, or ``steps // eval_points`` (at least
+    1) so that a run has ``eval_points`` evaluations after the one at step 0."""
+    if (eval_every is None) == (eval_points is None):
+        raise ValueError("give exactly one of eval_every and eval_points")
+    if eval_every is not None:
+        return eval_every
+    if isinstance(eval_points, bool) or not isinstance(eval_points, int) or eval_points < 1:
+        raise ValueError(f"eval_points must be a positive integer, got {eval_points!r}")
+    return max(1, steps // eval_points)
+
 
 def plan_runs(
     env_ids: Sequence[str],
     agents: Sequence[str],
-    seeds: Iterable[int],
-    steps: int,
-    eval_every: int,
+    seeds: Iterable[int] | Mapping[str, Iterable[int]],
+    steps: PerAgent,
+    eval_every: int | None,
     eval_episodes: int,
     scenario: str | None = None,
     torch_threads: int = 1,
+    final_episodes: int | None = None,
+    eval_points: int | None = None,
 ) -> list[RunSpec]:
     """Every (seed, env, agent) run, seed-major so that an early stop leaves balanced data.
 
-    Raises ValueError if ``steps`` is not a multiple of the env copies an agent steps at
+    ``steps`` and ``seeds`` are one value for all agents or a mapping agent -> value (each
+    agent its own budget, its own seeds). The evaluations are every ``eval_every`` env
+    steps, or ``eval_points`` per run whatever its budget (see :func:`eval_interval`).
+
+    Raises ValueError if a budget is not a multiple of the env copies an agent steps at
     once (PPO's 8, say): such a budget could not be met exactly, so agents would differ.
     """
+    budgets = per_agent(steps, agents, "budget")
+    if not isinstance(seeds, Mapping):
+        seeds = list(seeds)  # one iterator for every agent
+    seed_lists = {a: [int(x) for x in v] for a, v in per_agent(seeds, agents, "seeds").items()}
     for env_id in env_ids:
         for agent in agents:
             multiple = get_agent(agent).step_multiple(env_id)
-            if steps % multiple:
+            budget = budgets[agent]
+            if budget % multiple:
                 raise ValueError(
                     f"--steps must be a multiple of {multiple}: {agent} steps {multiple} env "
-                    f"copies at once on {env_id}, so it cannot stop exactly at {steps} steps "
-                    f"(try {steps - steps % multiple or multiple})"
+                    f"copies at once on {env_id}, so it cannot stop exactly at {budget} steps "
+                    f"(try {budget - budget % multiple or multiple})"
                 )
+    all_seeds = sorted({s for lst in seed_lists.values() for s in lst})
     return [
         RunSpec(
             env_id=env_id,
             agent=agent,
-            seed=int(seed),
-            steps=steps,
-            eval_every=eval_every,
+            seed=seed,
+            steps=budgets[agent],
+            eval_every=eval_interval(budgets[agent], eval_every, eval_points),
             eval_episodes=eval_episodes,
             scenario=scenario,
             torch_threads=torch_threads,
+            final_episodes=final_episodes,
         )
-        for seed in seeds
+        for seed in all_seeds
         for env_id in env_ids
         for agent in agents
+        if seed in seed_lists[agent]
     ]
+
+
+def format_duration(seconds: float | None) -> str:
+    """``2h05m``, ``4m10s``, ``12s``; ``?`` for None."""
+    if seconds is None:
+        return "?"
+    s = max(0, round(seconds))
+    if s >= 3600:
+        return f"{s // 3600}h{s % 3600 // 60:02d}m"
+    return f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
+
+
+class TimeLeft:
+    """Estimates a sweep's remaining wall time from the runs that finished in it.
+
+    Each finished run gives its cost in seconds per env step of budget (``duration_s /
+    steps``) for its (agent, env); a pending run costs its budget times that rate, or the
+    agent's mean rate on other envs, or the mean of all rates. The estimate is the pending
+    cost divided by the workers (runs in flight count whole: it errs long by up to one run
+    per worker). None until a run has finished.
+    """
+
+    def __init__(self, specs: Sequence[RunSpec], workers: int) -> None:
+        self.pending = {s.run_id: s for s in specs}
+        self.workers = max(1, workers)
+        self.rates: dict[tuple[str, str], list[float]] = {}
+
+    def finished(self, spec: RunSpec, record: dict[str, Any]) -> None:
+        self.pending.pop(spec.run_id, None)
+        duration = record.get("duration_s")
+        if record.get("status") == "ok" and isinstance(duration, (int, float)) and spec.steps:
+            self.rates.setdefault((spec.agent, spec.env_id), []).append(duration / spec.steps)
+
+    def _rate(self, spec: RunSpec) -> float | None:
+        exact = self.rates.get((spec.agent, spec.env_id))
+        if exact:
+            return sum(exact) / len(exact)
+        same_agent = [r for (a, _), v in self.rates.items() if a == spec.agent for r in v]
+        every = [r for v in self.rates.values() for r in v]
+        pool = same_agent or every
+        return sum(pool) / len(pool) if pool else None
+
+    def seconds(self) -> float | None:
+        """Estimated seconds until every pending run has finished (None: no estimate yet)."""
+        if not self.pending:
+            return 0.0
+        rates = [self._rate(s) for s in self.pending.values()]
+        if any(r is None for r in rates):
+            return None
+        cost = sum(r * s.steps for r, s in zip(rates, self.pending.values(), strict=True))
+        return cost / self.workers
+
+
+#: The sweep's progress (runs done, estimated time left), rewritten after each run.
+PROGRESS_FILE = "progress.json"
 
 
 def runs_dir(out: Path) -> Path:
@@ -213,12 +316,36 @@ def run_sweep(
     )
     if result.skipped and progress:
         tqdm.write(f"skipping {len(result.skipped)} finished run(s) found in {runs_dir(out)}")
+    time_left = TimeLeft(todo, workers)
+    total = len(specs)
 
     def on_result(spec: RunSpec, record: dict[str, Any]) -> None:
         write_json_atomic(runs_dir(out) / f"{spec.run_id}.json", record)
         result.records[spec.run_id] = record
         result.executed.append(spec.run_id)
+        time_left.finished(spec, record)
+        eta = time_left.seconds()
+        done = len(result.skipped) + len(result.executed)
+        write_json_atomic(
+            out / PROGRESS_FILE,
+            {
+                "runs_done": done,
+                "runs_total": total,
+                "runs_executed": len(result.executed),
+                "runs_reused": len(result.skipped),
+                "last_run": spec.run_id,
+                "eta_s": eta,
+                "updated_at": time.time(),
+            },
+        )
+        run_bar.set_postfix_str(f"time left ~{format_duration(eta)}", refresh=False)
         run_bar.update(1)
+        if progress:
+            tqdm.write(
+                f"[{done}/{total}] {spec.agent} on {spec.env_id} seed {spec.seed}: "
+                f"{record.get('status')} in {format_duration(record.get('duration_s'))}; "
+                f"time left ~{format_duration(eta)}"
+            )
         if record.get("status") != "ok":
             err = record.get("error") or {}
             tqdm.write(
