@@ -184,6 +184,8 @@ def test_render_figure_has_metres_a_legend_and_no_clipped_text(scenario: str, tm
 
 
 def _bench_summary(n_envs: int) -> dict[str, Any]:
+    """A sweep of facl, ppo and rule (evaluated once, at step 0, as in a real sweep) with
+    3 seeds on ``n_envs`` envs; wall times from 0 to 20 s."""
     from facl_nav.bench.report import summarize
     from facl_nav.bench.runner import RunSpec
 
@@ -195,35 +197,145 @@ def _bench_summary(n_envs: int) -> dict[str, Any]:
             for seed in range(3):
                 spec = RunSpec(env_id, agent, seed, steps=20, eval_every=10, eval_episodes=2)
                 specs.append(spec)
+                n_evals = 1 if agent == "rule" else 3
                 evals = [
-                    {"env_steps": i * 10, "wall_time_s": float(i) + seed, "mean_return": i * 1.0,
-                     "success_rate": 0.3 * i, "collision_rate": 0.1, "timeout_rate": 0.1,
-                     "mean_time_to_goal_s": 5.0, "spl": 0.2 * i if "Goal" in env_id else None}
-                    for i in range(3)
+                    {"env_steps": i * 10, "wall_time_s": float(i) * (seed + 1) * 5,
+                     "mean_return": i * 1.0, "success_rate": 0.45 * i, "collision_rate": 0.1,
+                     "timeout_rate": 0.1, "mean_time_to_goal_s": 5.0,
+                     "spl": 0.2 * i if "Goal" in env_id else None}
+                    for i in range(n_evals)
                 ]  # fmt: skip
+                if agent == "rule":
+                    evals[0].update(success_rate=0.6, mean_return=0.5)
+                    evals[0]["spl"] = 0.5 if "Goal" in env_id else None
                 records[spec.run_id] = {
                     "run_id": spec.run_id, "spec": spec.to_dict(), "status": "ok",
-                    "evals": evals, "final": evals[-1], "env_steps": 20,
-                    "train_wall_time_s": 2.0, "agent_info": {},
+                    "evals": evals, "final": evals[-1], "env_steps": evals[-1]["env_steps"],
+                    "train_wall_time_s": evals[-1]["wall_time_s"], "agent_info": {},
                     "hardware": {"processor": "test cpu", "cpu_count": 2},
                 }  # fmt: skip
     return summarize(specs, records, reps=100)
 
 
-@pytest.mark.parametrize("n_envs", [1, 2, 3])
-def test_benchmark_figures_have_no_overlapping_or_clipped_text(n_envs: int) -> None:
+def _bench_figures(summary: dict[str, Any]) -> list[Any]:
     from facl_nav.bench import plots
 
-    summary = _bench_summary(n_envs)
     figures = [
         plots.curves_figure(summary, "env_steps"),
         plots.curves_figure(summary, "wall_time_s"),
         plots.final_figure(summary),
         plots.poi_figure(summary),
+        plots.competence_figure(summary),
     ]
-    for fig in figures:
-        if fig is None:
-            continue
+    assert all(fig is not None for fig in figures)
+    return figures
+
+
+@pytest.mark.parametrize("n_envs", [1, 2, 3])
+def test_benchmark_figures_have_no_overlapping_or_clipped_text(n_envs: int) -> None:
+    for fig in _bench_figures(_bench_summary(n_envs)):
         problems = text_problems(fig)
         plt.close(fig)
         assert problems == [], problems
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_benchmark_pngs_are_sharp_and_wide(n_envs: int, tmp_path) -> None:
+    image = pytest.importorskip("PIL.Image")
+    from facl_nav.bench.plots import write_plots
+
+    paths = write_plots(_bench_summary(n_envs), tmp_path)
+    names = {p.name for p in paths}
+    assert names == {"curves_steps.png", "curves_walltime.png", "final.png", "poi.png",
+                     "competence.png"}  # fmt: skip
+    for path in paths:
+        with image.open(path) as img:
+            width, _height = img.size
+            dpi = img.info["dpi"]
+        assert width >= 1000, (path.name, width)
+        assert min(dpi) >= 149.5, (path.name, dpi)  # PNG stores dots per metre
+
+
+def test_benchmark_figures_have_titles_legends_and_unit_axes() -> None:
+    summary = _bench_summary(2)
+    for fig in _bench_figures(summary):
+        fig.canvas.draw()
+        assert fig.get_suptitle().strip()
+        assert fig.legends and fig.legends[0].get_texts()
+        for ax in fig.axes:
+            assert ax.get_title().strip()
+            for label, lim in ((ax.get_ylabel(), ax.get_ylim()), (ax.get_xlabel(), ax.get_xlim())):
+                if label in ("success rate", "collision rate", "SPL") or label.startswith("P("):
+                    low, high = sorted(lim)
+                    assert -0.05 <= low <= 0.0 and 1.0 <= high <= 1.05, (ax.get_title(), lim)
+        plt.close(fig)
+
+
+def _rule_lines(ax: Any) -> list[Any]:
+    return [line for line in ax.get_lines() if line.get_label().startswith("rule")]
+
+
+@pytest.mark.parametrize("x_key", ["env_steps", "wall_time_s"])
+def test_an_agent_evaluated_once_is_a_line_across_the_axis(x_key: str) -> None:
+    from facl_nav.bench import plots
+
+    fig = plots.curves_figure(_bench_summary(2), x_key)
+    fig.canvas.draw()
+    checked = 0
+    for ax in fig.axes:
+        (rule,) = _rule_lines(ax) or [None]
+        if rule is None:
+            continue
+        checked += 1
+        xy = rule.get_transform().transform(rule.get_xydata())
+        box = ax.get_window_extent()
+        assert min(xy[:, 0]) <= box.x0 + 0.5 and max(xy[:, 0]) >= box.x1 - 0.5
+        assert len(set(xy[:, 1].round(6))) == 1  # flat
+        learner = next(line for line in ax.get_lines() if line.get_label() == "facl")
+        assert len(learner.get_xdata()) == 3  # the learners are curves
+    plt.close(fig)
+    assert checked == 2 * 4 - 1  # every panel but SPL on avoidance
+
+
+def test_wall_time_axis_is_log_with_readable_ticks() -> None:
+    from facl_nav.bench import plots
+
+    assert [plots.format_time(x) for x in (0, 0.05, 2, 90, 600, 3600, 5400)] == [
+        "0", "50 ms", "2 s", "1.5 min", "10 min", "1 h", "1.5 h"
+    ]  # fmt: skip
+    # One tick per decade on a narrow axis, 1-2-5 steps on a wide one.
+    assert plots.time_ticks(1, 3600, inches_per_decade=0.8) == [1, 10, 60, 600, 3600]
+    assert plots.time_ticks(1, 30, inches_per_decade=3.0) == [1, 2, 5, 10, 20]
+    assert plots.time_ticks(0.01, 1, inches_per_decade=1.3) == [0.01, 0.03, 0.1, 0.3, 1]
+    fig = plots.curves_figure(_bench_summary(1), "wall_time_s")
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "symlog"
+    low, high = ax.get_xlim()
+    shown = [t for t in ax.get_xticks() if low <= t <= high]
+    labels = [plots.format_time(t) for t in shown]
+    assert len(shown) >= 4 and labels[0] == "0" and "10 s" in labels, labels
+    plt.close(fig)
+
+
+def test_competence_figure_marks_never() -> None:
+    from facl_nav.bench import plots
+
+    summary = _bench_summary(1)
+    fig = plots.competence_figure(summary)
+    fig.canvas.draw()
+    steps_ax = fig.axes[0]
+    names = [t.get_text() for t in steps_ax.get_yticklabels()]
+    # facl reaches 0.8 and 0.9 at step 20 on every seed, ppo too; the rule (0.6) never.
+    assert names == ["facl ≥ 0.8 (3/3)", "facl ≥ 0.9 (3/3)", "ppo ≥ 0.8 (3/3)",
+                     "ppo ≥ 0.9 (3/3)", "rule ≥ 0.8 (0/3)", "rule ≥ 0.9 (0/3)"]  # fmt: skip
+    for ax in fig.axes:
+        ticks = {t.get_text(): t.get_position()[0] for t in ax.get_xticklabels()}
+        assert "never" in ticks
+        rule_points = [
+            line.get_xdata()[0]
+            for line in ax.get_lines()
+            if len(line.get_xdata()) == 1 and line.get_ydata()[0] >= 4  # rows 4, 5: rule
+        ]
+        assert rule_points and all(x == pytest.approx(ticks["never"]) for x in rule_points)
+    plt.close(fig)

@@ -51,7 +51,7 @@ FINAL_METRICS: dict[str, str] = {**METRICS, "env_steps": "steps", "train_wall_ti
 #: Metrics on which the probability of improvement is computed (higher is better).
 POI_METRICS = ("success_rate", "spl", "mean_return")
 #: Metrics drawn as learning curves.
-CURVE_METRICS = ("success_rate", "spl", "mean_return")
+CURVE_METRICS = ("success_rate", "collision_rate", "spl", "mean_return")
 #: Held-out success rates (fractions in [0, 1]) whose first reaching is timed.
 COMPETENCE_THRESHOLDS: tuple[float, ...] = (0.8, 0.9)
 #: The evaluation metric that time to competence is measured on.
@@ -361,9 +361,10 @@ def _fmt_competence(iv: dict[str, Any], cost: str) -> str:
         name, scale, decimals = _time_unit(max(finite))
         texts = [NEVER if v == NEVER else f"{v / scale:.{decimals}f}" for v in values]
         unit = f" {name}"
+    if NEVER in values:  # the unit on each number: "12.5 s [3.2 s, never]"
+        texts = [t if t == NEVER else t + unit for t in texts]
+        unit = ""
     point, low, high = texts
-    if iv["point"] == NEVER:  # an infinite IQM: the interval's top is never too
-        return f"{NEVER} [{low}{unit}, {NEVER}]"
     return f"{point} [{low}, {high}]{unit}"
 
 
