@@ -309,6 +309,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_bench, _bench_parser=p)
 
 
+#: Seconds to wait for a Ray head's GCS port to accept a connection.
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def ray_address_problem(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> str | None:
+    """Why ``--ray-address`` cannot be joined, or None. A ``HOST:PORT`` address must accept
+    a TCP connection (the head's GCS port; ``ray.init`` would otherwise retry for minutes);
+    ``auto`` and ``ray://`` client addresses are left to Ray."""
+    if address == "auto" or "://" in address:
+        return None
+    host, sep, port_text = address.rpartition(":")
+    if not sep or not host or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        return (
+            f"--ray-address {address!r}: expected HOST:PORT (the head's GCS port, 6379 by "
+            "default), 'auto' or ray://HOST:PORT"
+        )
+    import socket
+
+    try:
+        with socket.create_connection((host.strip("[]"), int(port_text)), timeout=timeout_s):
+            return None
+    except OSError as exc:
+        return (
+            f"--ray-address: no Ray cluster answers at {address} ({exc}); start its head with "
+            f"'ray start --head --port {port_text}' there, or check the host and port"
+        )
+
+
 def canonical_command(args: argparse.Namespace) -> str:
     """The command line that reproduces these arguments (recorded in the report)."""
     parts = [
@@ -353,6 +381,10 @@ def run_bench(args: argparse.Namespace) -> int:
         require_extra("stable_baselines3", "bench", f"--agents {','.join(sb3)}")
     if args.backend == "ray":
         require_extra("ray", "bench", "--backend ray")
+    if args.ray_address:
+        problem = ray_address_problem(args.ray_address)
+        if problem:
+            parser.error(problem)
     command = canonical_command(args)
     from facl_nav.bench.sweep import plan_runs
 
