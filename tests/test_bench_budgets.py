@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from facl_nav.bench.commands import canonical_command, per_agent_int, resolve_per_agent
-from facl_nav.bench.runner import RunSpec
+from facl_nav.bench.runner import RunSpec, log_eval_steps
 from facl_nav.bench.sweep import PROGRESS_FILE, TimeLeft, eval_interval, plan_runs
 from facl_nav.cli import build_parser, main
 
@@ -83,11 +83,12 @@ def test_plan_gives_each_agent_its_budget_seeds_and_evaluation_points() -> None:
 def test_canonical_command_round_trips() -> None:
     argv = ["bench", "--env", GOAL, "--agents", "facl,ppo", "--seeds", "10,ppo=5",
             "--steps", "1000000,ppo=800000", "--eval-points", "20", "--eval-episodes", "20",
-            "--final-episodes", "50", "--out", "o"]  # fmt: skip
+            "--final-episodes", "50", "--eval-spacing", "log", "--out", "o"]  # fmt: skip
     args = build_parser().parse_args(argv)
     command = canonical_command(args)
     again = build_parser().parse_args(command.split()[1:])
-    for key in ("seeds", "steps", "eval_points", "eval_every", "eval_episodes", "final_episodes"):
+    keys = ("seeds", "steps", "eval_points", "eval_every", "eval_episodes", "final_episodes")
+    for key in (*keys, "eval_spacing"):
         assert getattr(again, key) == getattr(args, key)
 
 
@@ -126,3 +127,33 @@ def test_time_left_is_estimated_from_finished_runs() -> None:
     left.finished(specs[1], {"status": "error", "duration_s": 0.0})  # no rate from an error
     left.finished(specs[3], {"status": "ok", "duration_s": 50.0})
     assert left.seconds() == 0.0
+
+
+def test_log_spaced_evaluations() -> None:
+    steps = log_eval_steps(1_000_000, 20)
+    assert len(steps) == 20 and steps[0] == 10_000 and steps[-1] == 1_000_000
+    ratios = [b / a for a, b in zip(steps, steps[1:])]
+    assert max(ratios) == pytest.approx(min(ratios), rel=1e-3)  # geometric
+    assert log_eval_steps(50, 10) == [1, 2, 4, 6, 9, 14, 21, 32, 50]  # two rounded to 2: one
+    assert log_eval_steps(7, 1) == [7]
+    spec = RunSpec(GOAL, "facl", 0, steps=400, eval_every=100, eval_episodes=1, eval_spacing="log")
+    assert spec.eval_steps() == log_eval_steps(400, 4)[:-1] == [4, 19, 86]
+    with pytest.raises(ValueError, match="eval_spacing must be one of linear, log"):
+        RunSpec(GOAL, "facl", 0, steps=4, eval_every=1, eval_episodes=1, eval_spacing="exp")
+
+
+def test_a_log_spaced_sweep_evaluates_there(tmp_path: Path) -> None:
+    argv = ["bench", "--env", GOAL, "--agents", "facl", "--seeds", "1", "--steps", "400",
+            "--eval-points", "4", "--eval-spacing", "log", "--eval-episodes", "1",
+            "--out", str(tmp_path), "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    (record,) = [json.loads(p.read_text()) for p in (tmp_path / "runs").glob("*.json")]
+    assert [e["env_steps"] for e in record["evals"]] == [0, 4, 19, 86, 400]
+
+
+def test_log_spacing_needs_eval_points(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--env", GOAL, "--agents", "facl", "--steps", "8", "--eval-every", "4",
+              "--eval-spacing", "log", "--out", str(tmp_path)])  # fmt: skip
+    assert exc.value.code == 2
+    assert "--eval-spacing log needs --eval-points" in capsys.readouterr().err

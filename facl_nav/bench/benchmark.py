@@ -74,6 +74,7 @@ def run_benchmark(
     command: str | None = None,
     eval_points: int | None = None,
     final_episodes: int | None = None,
+    eval_spacing: str = "linear",
 ) -> BenchmarkOutcome:
     """Run (or resume) the sweep and write its outputs; see :mod:`facl_nav.bench.sweep`.
 
@@ -90,7 +91,7 @@ def run_benchmark(
     seeds = {a: list(v) for a, v in seeds.items()} if isinstance(seeds, Mapping) else list(seeds)
     specs = plan_runs(
         env_ids, agents, seeds, steps, eval_every, eval_episodes, scenario, torch_threads,
-        final_episodes, eval_points,
+        final_episodes, eval_points, eval_spacing,
     )  # fmt: skip
     last = final_episodes or eval_episodes
     config = {
@@ -102,6 +103,7 @@ def run_benchmark(
         if eval_every is not None
         else {a: s.eval_every for s in specs for a in [s.agent]},
         "eval_points": eval_points,
+        "eval_spacing": eval_spacing,
         "eval_episodes": eval_episodes,
         "final_episodes": last,
         "eval_seeds": f"{specs[0].eval_seed_base} .. {specs[0].eval_seed_base + last - 1}"

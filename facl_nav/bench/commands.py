@@ -32,6 +32,7 @@ from collections.abc import Callable
 
 from facl_nav.bench.agents import AGENTS
 from facl_nav.bench.backends import BACKENDS
+from facl_nav.bench.runner import EVAL_SPACINGS
 from facl_nav.cli_types import int_at_least
 from facl_nav.evaluation import METRICS
 from facl_nav.registration import ENV_SPECS
@@ -257,6 +258,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "budget // N env steps, and at the end",
     )
     p.add_argument(
+        "--eval-spacing",
+        choices=EVAL_SPACINGS,
+        default="linear",
+        help="with --eval-points: evenly spaced (linear), or geometrically from budget/100 "
+        "to the budget (log: fine early, where time to competence is read)",
+    )
+    p.add_argument(
         "--eval-episodes",
         type=positive_int,
         default=10,
@@ -348,7 +356,7 @@ def canonical_command(args: argparse.Namespace) -> str:
         *(
             ["--eval-every", str(args.eval_every)]
             if args.eval_every is not None
-            else ["--eval-points", str(args.eval_points)]
+            else ["--eval-points", str(args.eval_points), "--eval-spacing", args.eval_spacing]
         ),
         "--eval-episodes", str(args.eval_episodes),
         *([] if args.final_episodes is None else ["--final-episodes", str(args.final_episodes)]),
@@ -397,9 +405,12 @@ def run_bench(args: argparse.Namespace) -> int:
                 f"({args.eval_episodes})"
             )
         seeds = {a: list(range(args.seed_offset, args.seed_offset + n)) for a, n in counts.items()}
+        if args.eval_spacing != "linear" and args.eval_every is not None:
+            raise ValueError("--eval-spacing log needs --eval-points (not --eval-every)")
         plan_runs(
-            args.env, args.agents, seeds, steps, args.eval_every, 1, eval_points=args.eval_points
-        )
+            args.env, args.agents, seeds, steps, args.eval_every, 1,
+            eval_points=args.eval_points, eval_spacing=args.eval_spacing,
+        )  # fmt: skip
     except ValueError as exc:
         parser.error(str(exc))
     outcome = run_benchmark(
@@ -409,6 +420,7 @@ def run_bench(args: argparse.Namespace) -> int:
         steps=steps,
         eval_every=args.eval_every,
         eval_points=args.eval_points,
+        eval_spacing=args.eval_spacing,
         eval_episodes=args.eval_episodes,
         final_episodes=args.final_episodes,
         out=args.out,

@@ -12,7 +12,8 @@ Fairness, per run:
 * the env-step budget counts every ``step`` of every training env copy (a wrapper counts
   them), and SB3 is stopped exactly at the budget;
 * the evaluations run at env steps 0, ``eval_every``, ``2 * eval_every``, ... and at the
-  end, on separate evaluation envs, one episode per evaluation seed ``eval_seed_base + i``
+  end (with ``eval_spacing="log"``: at geometrically spaced steps, :func:`log_eval_steps`),
+  on separate evaluation envs, one episode per evaluation seed ``eval_seed_base + i``
   (i < ``eval_episodes``; at the end i < ``final_episodes``, the first ``eval_episodes``
   of them the same as before), with the agent's deterministic ``predict`` (called on the
   batch of the episodes still running, one env each), through :mod:`facl_nav.evaluation`.
@@ -57,6 +58,24 @@ RECORD_VERSION = 2
 
 ProgressFn = Callable[[int], None]
 
+#: How evaluations may be spaced along a run (:attr:`RunSpec.eval_spacing`).
+EVAL_SPACINGS = ("linear", "log")
+#: A log-spaced schedule starts at the budget divided by this.
+LOG_SPAN = 100
+
+
+def log_eval_steps(steps: int, points: int) -> list[int]:
+    """``points`` env steps (or fewer, where rounding makes two the same) geometrically
+    spaced from ``steps / LOG_SPAN`` (at least 1) to ``steps``, the last one ``steps``."""
+    if points < 1 or steps < 1:
+        raise ValueError(f"steps and points must be >= 1, got {steps} and {points}")
+    first = max(1.0, steps / LOG_SPAN)
+    if points == 1:
+        return [steps]
+    ratio = (steps / first) ** (1.0 / (points - 1))
+    values = sorted({min(steps, round(first * ratio**k)) for k in range(points)} | {steps})
+    return [v for v in values if v >= 1]
+
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -73,12 +92,20 @@ class RunSpec:
     torch_threads: int = 1
     #: Episodes of the last evaluation (None: ``eval_episodes``); at least ``eval_episodes``.
     final_episodes: int | None = None
+    #: ``linear``: every ``eval_every`` steps; ``log``: ``steps // eval_every`` evaluations
+    #: after step 0, geometrically spaced from ``steps / 100`` to ``steps``
+    #: (:func:`log_eval_steps`).
+    eval_spacing: str = "linear"
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes", "torch_threads"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if self.eval_spacing not in EVAL_SPACINGS:
+            raise ValueError(
+                f"eval_spacing must be one of {', '.join(EVAL_SPACINGS)}, got {self.eval_spacing!r}"
+            )
         final = self.final_episodes
         if final is not None and (
             isinstance(final, bool) or not isinstance(final, int) or final < self.eval_episodes
@@ -92,6 +119,12 @@ class RunSpec:
                 f"training seed must be in [0, {self.eval_seed_base}) so that it never equals "
                 f"an evaluation seed, got {self.seed}"
             )
+
+    def eval_steps(self) -> list[int]:
+        """The env steps of the evaluations between step 0 and the end (both excluded)."""
+        if self.eval_spacing == "log":
+            return log_eval_steps(self.steps, max(1, self.steps // self.eval_every))[:-1]
+        return list(range(self.eval_every, self.steps, self.eval_every))
 
     @property
     def last_episodes(self) -> int:
@@ -188,9 +221,9 @@ def _cpu_model() -> str:
 class _Clock:
     """Counts training env steps, fires the periodic evaluations, reports progress."""
 
-    def __init__(self, steps: int, eval_every: int, progress: ProgressFn | None) -> None:
+    def __init__(self, steps: int, eval_at: list[int], progress: ProgressFn | None) -> None:
         self.steps = steps
-        self.eval_every = eval_every
+        self.eval_at = frozenset(eval_at)
         self.progress = progress
         self.chunk = max(1, steps // 100)
         self.count = 0
@@ -212,7 +245,7 @@ class _Clock:
         if self.progress is not None and self.count - self.reported >= self.chunk:
             self.progress(self.count - self.reported)
             self.reported = self.count
-        if self.count < self.steps and self.count % self.eval_every == 0 and self.on_eval:
+        if self.count in self.eval_at and self.on_eval:
             self.on_eval(self.count)
 
     def flush(self) -> None:
@@ -247,7 +280,7 @@ def _train_and_evaluate(spec: RunSpec, progress: ProgressFn | None) -> dict[str,
     kwargs = env_kwargs_for(spec)
     random.seed(spec.seed)
     np.random.seed(spec.seed % 2**32)
-    clock = _Clock(spec.steps, spec.eval_every, progress)
+    clock = _Clock(spec.steps, spec.eval_steps(), progress)
 
     def make_train_env() -> gym.Env:
         return _CountSteps(gym.make(spec.env_id, **kwargs), clock)

@@ -88,16 +88,20 @@ def plan_runs(
     torch_threads: int = 1,
     final_episodes: int | None = None,
     eval_points: int | None = None,
+    eval_spacing: str = "linear",
 ) -> list[RunSpec]:
     """Every (seed, env, agent) run, seed-major so that an early stop leaves balanced data.
 
     ``steps`` and ``seeds`` are one value for all agents or a mapping agent -> value (each
     agent its own budget, its own seeds). The evaluations are every ``eval_every`` env
-    steps, or ``eval_points`` per run whatever its budget (see :func:`eval_interval`).
+    steps, or ``eval_points`` per run whatever its budget (see :func:`eval_interval`),
+    evenly or (``eval_spacing="log"``, with ``eval_points`` only) geometrically spaced.
 
     Raises ValueError if a budget is not a multiple of the env copies an agent steps at
     once (PPO's 8, say): such a budget could not be met exactly, so agents would differ.
     """
+    if eval_spacing == "log" and eval_points is None:
+        raise ValueError("log-spaced evaluations need eval_points, not eval_every")
     budgets = per_agent(steps, agents, "budget")
     if not isinstance(seeds, Mapping):
         seeds = list(seeds)  # one iterator for every agent
@@ -124,6 +128,7 @@ def plan_runs(
             scenario=scenario,
             torch_threads=torch_threads,
             final_episodes=final_episodes,
+            eval_spacing=eval_spacing,
         )
         for seed in all_seeds
         for env_id in env_ids
