@@ -312,7 +312,7 @@ def run_sweep(
 
     run_bar = tqdm(total=len(todo), desc="runs", unit="run", disable=not progress, position=0)
     step_bar = tqdm(
-        total=sum(s.steps for s in todo),
+        total=sum(s.steps for s in todo if get_agent(s.agent).learns),  # the rule steps none
         desc="env steps",
         unit="step",
         unit_scale=True,
