@@ -57,8 +57,9 @@ def _shrink_png(path: Path) -> None:
     from PIL import Image
 
     with Image.open(path) as img:
+        dpi = img.info.get("dpi")  # kept: the plots are drawn at 150 dpi
         small = img.convert("RGB").quantize(colors=256)
-    small.save(path, optimize=True)
+    small.save(path, optimize=True, **({"dpi": dpi} if dpi else {}))
 
 
 def run(out: str) -> int:

@@ -242,16 +242,36 @@ def curves_figure(summary: dict[str, Any], x_key: str) -> Any:
                 ax.set_ylim(*UNIT_LIM)
             ax.set_ylabel(_axis_label(metric), fontsize=LABEL_SIZE)
             if i == len(metrics) - 1:
-                label = "env steps" if x_key == "env_steps" else "training wall time (log scale)"
+                log_steps = summary.get("config", {}).get("eval_spacing") == "log"
+                label = (
+                    f"env steps{' (log scale)' if log_steps else ''}"
+                    if x_key == "env_steps"
+                    else "training wall time (log scale)"
+                )
                 ax.set_xlabel(label, fontsize=LABEL_SIZE)
             _style(ax, f"{_short(env_id)}: {_axis_label(metric)}")
         if x_key == "wall_time_s":
             _time_axis(axes[0][j], _learning_times(summary, env_id))
         else:
-            axes[0][j].set_xlim(left=0)
-            axes[0][j].xaxis.set_major_formatter(FuncFormatter(format_steps))
+            _steps_axis(axes[0][j], summary, env_id)
     _legend(fig, handles)
     return fig
+
+
+def _steps_axis(ax: Any, summary: dict[str, Any], env_id: str) -> None:
+    """An env-step x axis from 0: linear, or (a sweep whose evaluations are log-spaced)
+    symmetric log, linear from 0 to the first evaluation after step 0 (the first decade
+    holds half the points)."""
+    ax.set_xlim(left=0)
+    if summary.get("config", {}).get("eval_spacing") == "log":
+        firsts = [c["env_steps"][1] for c in summary["curves"][env_id].values()
+                  if c and len(c["env_steps"]) > 1 and c["env_steps"][1] > 0]  # fmt: skip
+        if firsts:
+            ax.set_xscale("symlog", linthresh=min(firsts), linscale=_LINSCALE)
+            ax.set_xlim(0, max(max(c["env_steps"]) for c in summary["curves"][env_id].values()
+                               if c) * 1.3)  # fmt: skip
+            ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.xaxis.set_major_formatter(FuncFormatter(format_steps))
 
 
 def plot_curves(summary: dict[str, Any], x_key: str, path: Path) -> Path:
