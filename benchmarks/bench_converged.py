@@ -112,7 +112,7 @@ def record(out: Path) -> None:
             "",
             f"`{summary.get('command')}`",
             "",
-            competence_markdown(summary).strip(),
+            "\n".join(competence_markdown(summary, heading="####")).strip(),
             "",
             f"Report and plots: [results/converged/{version}/report.md]"
             f"(results/converged/{version}/report.md).",

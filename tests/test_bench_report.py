@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 from typing import Any
 
@@ -128,3 +129,41 @@ def test_bench_compare_section_replacement() -> None:
     # A copy whose start marker an edit elsewhere removed is found by its heading.
     lost = f"# R\n\n{bc.HEADING}\n\nold\n{bc.END}\n\n{old}\n"
     assert bc.replace_section(lost, new) == f"# R\n\n{new}\n"
+
+
+def _load_bench_converged() -> Any:
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_converged.py"
+    spec = importlib.util.spec_from_file_location("bench_converged", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_bench_converged_puts_the_competence_tables_at_the_top(
+    sweep: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from facl_nav.bench.benchmark import write_outputs
+
+    specs, records = sweep
+    out = tmp_path / "converged"
+    write_outputs(out / "v1", specs, records, extra={"command": "facl-nav bench v1"}, reps=200)
+    (out / "recording.json").write_text(
+        json.dumps([{"hardware": {"facl_nav_commit": "abcdef1234567", "cpu_count": 2}}])
+    )
+    bc = _load_bench_converged()
+    results = tmp_path / "RESULTS.md"
+    results.write_text("# Recorded results\n\nIntro.\n\n## Issue 12\n\nkept\n")
+    monkeypatch.setattr(bc, "RESULTS", results)
+    bc.record(out)
+    bc.record(out)  # idempotent
+    text = results.read_text()
+    assert text.startswith("# Recorded results\n\nIntro.\n\n" + bc.START)
+    assert text.count(bc.START) == 1 and text.index(bc.END) < text.index("## Issue 12")
+    assert text.endswith("## Issue 12\n\nkept\n")
+    assert "### v1 (" in text and "| env | agent | seeds |" in text
+    assert "### v0: not recorded yet" in text and "`abcdef1234`" in text
+    for command in bc.COMMANDS.values():  # every recorded command parses
+        from facl_nav.cli import build_parser
+
+        args = build_parser().parse_args(command.format(out="o").split()[1:])
+        assert args.eval_points == 20 and args.final_episodes == 50
