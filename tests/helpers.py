@@ -7,7 +7,7 @@ import socket
 import subprocess
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from facl_nav.p2os.codec import encode_command
 from facl_nav.p2os.protocol import Command
@@ -47,3 +47,18 @@ def kill_if_running(proc: subprocess.Popen) -> None:
     if proc.poll() is None:
         proc.kill()
         proc.wait()
+
+
+def run_record(spec: Any, evals: list[dict[str, Any]], agent_info: dict | None = None) -> dict:
+    """A finished benchmark run's record (what the report reads) with these evaluations."""
+    return {
+        "run_id": spec.run_id,
+        "spec": spec.to_dict(),
+        "status": "ok",
+        "evals": evals,
+        "final": evals[-1],
+        "env_steps": evals[-1]["env_steps"],
+        "train_wall_time_s": evals[-1]["wall_time_s"],
+        "agent_info": agent_info or {},
+        "hardware": {"processor": "test cpu", "cpu_count": 2},
+    }

@@ -9,6 +9,7 @@ import math
 from typing import Any
 
 import pytest
+from helpers import run_record
 
 from facl_nav.bench import stats
 from facl_nav.bench.report import (
@@ -32,17 +33,7 @@ def _record(spec: RunSpec, success: list[float | None], dt: float = 1.5) -> dict
          "timeout_rate": 0.0, "mean_time_to_goal_s": None, "spl": None, "mean_return": 1.0}
         for i, s in enumerate(success)
     ]  # fmt: skip
-    return {
-        "run_id": spec.run_id,
-        "spec": spec.to_dict(),
-        "status": "ok",
-        "evals": evals,
-        "final": evals[-1],
-        "env_steps": evals[-1]["env_steps"],
-        "train_wall_time_s": evals[-1]["wall_time_s"],
-        "agent_info": {},
-        "hardware": {"processor": "test cpu", "cpu_count": 2},
-    }
+    return run_record(spec, evals)
 
 
 def _sweep(curves: dict[tuple[str, str], list[list[float | None]]]) -> dict[str, Any]:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers import run_record
 
 from facl_nav.bench.report import render_markdown, summarize
 from facl_nav.bench.runner import RunSpec
@@ -23,17 +24,7 @@ def _record(spec: RunSpec, success: list[float], ret: list[float]) -> dict[str, 
          "spl": s / 2 if spec.env_id == GOAL else None, "mean_return": r}
         for i, (s, r) in enumerate(zip(success, ret, strict=True))
     ]  # fmt: skip
-    return {
-        "run_id": spec.run_id,
-        "spec": spec.to_dict(),
-        "status": "ok",
-        "evals": evals,
-        "final": evals[-1],
-        "env_steps": evals[-1]["env_steps"],
-        "train_wall_time_s": evals[-1]["wall_time_s"],
-        "agent_info": {"torch_threads": 1} if spec.agent != "facl" else {},
-        "hardware": {"processor": "test cpu", "cpu_count": 2},
-    }
+    return run_record(spec, evals, {"torch_threads": 1} if spec.agent != "facl" else {})
 
 
 @pytest.fixture
@@ -81,9 +72,10 @@ def test_summary_statistics(sweep: Any) -> None:
     assert "![curves_steps](curves_steps.png)" in md and "1 missing" in md
 
 
-def _load_bench_compare() -> Any:
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_compare.py"
-    spec = importlib.util.spec_from_file_location("bench_compare", path)
+def _load_script(name: str) -> Any:
+    """``benchmarks/<name>.py`` as a module."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -97,7 +89,7 @@ def test_bench_compare_record_writes_only_its_section(
     specs, records = sweep
     out = tmp_path / "out"
     write_outputs(out, specs, records, extra={"command": "facl-nav bench ..."}, reps=200)
-    bc = _load_bench_compare()
+    bc = _load_script("bench_compare")
     results = tmp_path / "RESULTS.md"
     results.write_text("# Recorded results\n\n## Someone else's section\n\nkept\n")
     monkeypatch.setattr(bc, "RESULTS", results)
@@ -118,7 +110,7 @@ def test_bench_compare_record_writes_only_its_section(
 
 
 def test_bench_compare_section_replacement() -> None:
-    bc = _load_bench_compare()
+    bc = _load_script("bench_compare")
     new = f"{bc.START}\n{bc.HEADING}\n\nnew\n{bc.END}"
     other = "# Recorded results\n\n## Other\n\nkept\n"
     assert bc.replace_section(other, new) == other + "\n" + new + "\n"
@@ -129,14 +121,6 @@ def test_bench_compare_section_replacement() -> None:
     # A copy whose start marker an edit elsewhere removed is found by its heading.
     lost = f"# R\n\n{bc.HEADING}\n\nold\n{bc.END}\n\n{old}\n"
     assert bc.replace_section(lost, new) == f"# R\n\n{new}\n"
-
-
-def _load_bench_converged() -> Any:
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_converged.py"
-    spec = importlib.util.spec_from_file_location("bench_converged", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_bench_converged_puts_the_competence_tables_at_the_top(
@@ -150,7 +134,7 @@ def test_bench_converged_puts_the_competence_tables_at_the_top(
     (out / "recording.json").write_text(
         json.dumps([{"hardware": {"facl_nav_commit": "abcdef1234567", "cpu_count": 2}}])
     )
-    bc = _load_bench_converged()
+    bc = _load_script("bench_converged")
     results = tmp_path / "RESULTS.md"
     results.write_text("# Recorded results\n\nIntro.\n\n## Issue 12\n\nkept\n")
     monkeypatch.setattr(bc, "RESULTS", results)
