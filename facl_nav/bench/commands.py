@@ -18,6 +18,11 @@ comma-separated, and these groups (:data:`ENV_GROUPS`), which may be combined:
 
 The report's command line records the ids a group stood for, so it always reproduces.
 
+Budgets and seeds may differ per agent (``--steps 1000000,dqn=300000``, ``--seeds
+10,ppo=5,dqn=5``), and evaluations may be a number per run (``--eval-points 20``), evenly or
+log-spaced (``--eval-spacing log``), the last one longer (``--final-episodes 50``); the
+guide is docs/benchmark.md.
+
 Running the same command again skips the runs already finished in ``--out``.
 Exit code: 0 if every run finished, 1 if any run failed, 130 if interrupted, 2 for bad
 arguments.
