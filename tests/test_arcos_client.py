@@ -84,6 +84,30 @@ class TinyClient:
         self.sock.close()
 
 
+#: CONFIG layouts, one character a field (``s`` NUL-terminated string, struct codes else),
+#: from the P2OS manual (through WATCHDOG) and ARIA's ArRobotConfigPacketReader (ARCOS).
+P2OS_CONFIG = "sssBHHHHHsBBBHHBHHH"
+ARCOS_CONFIG = P2OS_CONFIG + "BHHHHHHHHHHHHHHHHBBBBBBh" + "BBHHsHHBHHHHHH" + "BHbHBHHsIh"
+#: Where TICKSMM and the firmware version string are in the ARCOS layout.
+TICKSMM_FIELD = len(P2OS_CONFIG) + 26
+FIRMWARE_VERSION_FIELD = TICKSMM_FIELD + 2
+
+
+def read_config(body: bytes, layout: str) -> tuple[list[int | bytes], int]:
+    """Walk a CONFIG body (type byte first) field by field; the values and bytes read."""
+    i = 1
+    values: list[int | bytes] = []
+    for kind in layout:
+        if kind == "s":
+            end = body.index(b"\x00", i)
+            values.append(body[i:end])
+            i = end + 1
+        else:
+            values.append(struct.unpack_from("<" + kind, body, i)[0])
+            i += struct.calcsize(kind)
+    return values, i
+
+
 def read_sip(body: bytes, arcos: bool) -> dict[str, float]:
     """Fields of a standard SIP at the manuals' offsets; ARCOS clients need the tail."""
     n = body[19]
@@ -120,7 +144,12 @@ def test_tiny_client_handshakes_drives_and_reads(emu: P2OSEmulator) -> None:
         assert subclass == (b"p3dx" if arcos else b"p2dx")
         c.send(18, 1)  # CONFIG
         config = c.wait_type({0x20})
-        assert config.endswith(b"\x00\x00") if arcos else config.endswith(struct.pack("<H", 2000))
+        values, used = read_config(config, ARCOS_CONFIG if arcos else P2OS_CONFIG)
+        assert used == len(config)  # every byte is a field of the firmware's layout
+        assert values[1] == subclass and values[len(P2OS_CONFIG) - 1] == 2000  # WATCHDOG ms
+        if arcos:
+            assert values[TICKSMM_FIELD] == 2  # p3dx: a tick is 0.485 mm
+            assert values[FIRMWARE_VERSION_FIELD] != b""
         first = read_sip(c.wait_type({0x32, 0x33}), arcos)
         assert first["battery"] == pytest.approx(12.5)
         assert first["len_after_io"] == (19 if arcos else 0)
@@ -145,6 +174,35 @@ def test_tiny_client_handshakes_drives_and_reads(emu: P2OSEmulator) -> None:
     finally:
         c.close()
     assert emu.model.bad_packets == 0
+
+
+def test_tiny_client_moves_and_turns_by_position_commands(emu: P2OSEmulator) -> None:
+    arcos = emu.model.firmware == "arcos"
+    dist_conv = 0.485 if arcos else 0.84  # mm per XPOS unit: p3dx, p2dx
+    c = TinyClient(emu.url or "")
+    try:
+        c.connect()
+        c.send(7)  # SETO: the odometry origin here
+        c.send(8, 300)  # MOVE 300 mm
+        c.send(12, 90)  # HEAD 90 deg
+        moved = False
+        deadline = time.monotonic() + 10.0  # about 2.5 s of robot time; slack for a busy CPU
+        while time.monotonic() < deadline:
+            body = c.wait_type({0x32, 0x33})
+            c.send(0)  # PULSE
+            moved = moved or body[0] == 0x33
+            if moved and body[0] == 0x32:
+                break
+        th_deg = struct.unpack_from("<h", body, 5)[0] * 360 / 4096
+        control_deg = struct.unpack_from("<h", body, 14)[0] * 360 / 4096
+        assert body[0] == 0x32  # stopped
+        assert th_deg == pytest.approx(90, abs=0.5) and control_deg == pytest.approx(90, abs=0.1)
+        assert emu.model.travel_mm() == pytest.approx(300, abs=1)
+        x_mm = (struct.unpack_from("<H", body, 1)[0] & 0x7FFF) * dist_conv
+        y_mm = (struct.unpack_from("<H", body, 3)[0] & 0x7FFF) * dist_conv
+        assert 50 < x_mm < 300 and 50 < y_mm < 300  # an arc to the left
+    finally:
+        c.close()
 
 
 def test_link_detects_the_firmware(emu: P2OSEmulator) -> None:

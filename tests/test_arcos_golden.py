@@ -134,25 +134,86 @@ def test_p2os_config_golden() -> None:
     assert m.take_outbox() == [frame(p2os_config_fields("p2dx"))]
 
 
-def test_arcos_config_golden_through_the_drift_factor() -> None:
+#: The ARCOS fields after WATCHDOG through DRIFTFACTOR, for the emulated P3-DX.
+ARCOS_THROUGH_DRIFT = (
+    b"\x00"  # NORMALMPACS
+    + struct.pack("<HHHHHH", 255, 0, 300, 50, 100, 750)  # STALLVAL .. TRANSVELMAX
+    + struct.pack("<HHHHH", 100, 100, 40, 20, 0)  # ROTACCEL, ROTDECEL, ROTKP/KV/KI
+    + struct.pack("<HHHHH", 300, 300, 40, 20, 0)  # TRANSACCEL .. TRANSKI
+    + bytes([5, 5, 0, 40, 0, 0])  # FRONTBUMPS .. GYROTYPE
+    + struct.pack("<h", 0)  # DRIFTFACTOR
+)
+#: The fields after DRIFTFACTOR through the PowerBot charge threshold (where MobileSim's
+#: CONFIG ends), in the order and types of ARIA's ArRobotConfigPacketReader.
+ARCOS_THROUGH_CHARGE = (
+    bytes([0, 0])  # AUX2BAUD, AUX3BAUD: 9600 baud
+    + struct.pack("<H", 2)  # TICKSMM: ENCODER ticks of 0.485 mm (p3dx DistConv), 2.06 a mm
+    + struct.pack("<H", 0)  # SHUTDOWNVOLTS: none
+    + b"facl-nav-emu 1.0\x00"  # firmware version string
+    + struct.pack("<HH", 0, 0)  # GYROCW, GYROCCW: no gyro
+    + b"\x00"  # KINEMATICSDELAY (ms)
+    + struct.pack("<HHHHH", 0, 0, 0, 0, 0)  # LATVELTOP, LATACCELTOP, LATVELMAX, LATACCEL,
+    # LATDECEL: a differential drive has no lateral motion
+    + struct.pack("<H", 0)  # POWERBOTCHARGETHRESHOLD
+)
+#: The fields ARIA reads after that, to the end of the packet.
+ARCOS_REST = (
+    b"\x00"  # PDBPORT
+    + struct.pack("<H", 0)  # GYRORATELIMIT
+    + struct.pack("<b", -128)  # HIGHTEMPSHUTDOWN: no temperature sensor
+    + struct.pack("<H", 0)  # POWERBITS
+    + b"\x00"  # BATTERYTYPE
+    + struct.pack("<HH", 0, 0)  # STATEOFCHARGELOW, STATEOFCHARGESHUTDOWN
+    + b"\x00"  # bootloader version: the empty string
+    + struct.pack("<I", 0)  # CONFIGFLAGS
+    + struct.pack("<h", 0)  # GYROFWVERSION
+)
+
+
+def test_arcos_config_golden_every_field() -> None:
     m = model("p3dx")
     m.receive(frame(b"\x00") + frame(b"\x01") + frame(b"\x02") + frame(b"\x01"))
     m.take_outbox()
     m.receive(frame(b"\x12\x3b\x01\x00"))
-    rest = (
-        b"\x00"  # NORMALMPACS
-        + struct.pack("<HHHHHH", 255, 0, 300, 50, 100, 750)  # STALLVAL .. TRANSVELMAX
-        + struct.pack("<HHHHH", 100, 100, 40, 20, 0)  # ROTACCEL, ROTDECEL, ROTKP/KV/KI
-        + struct.pack("<HHHHH", 300, 300, 40, 20, 0)  # TRANSACCEL .. TRANSKI
-        + bytes([5, 5, 0, 40, 0, 0])  # FRONTBUMPS .. GYROTYPE
-        + struct.pack("<h", 0)  # DRIFTFACTOR
-    )
-    expected = frame(p2os_config_fields("p3dx") + rest)
+    body = p2os_config_fields("p3dx") + ARCOS_THROUGH_DRIFT + ARCOS_THROUGH_CHARGE + ARCOS_REST
+    expected = frame(body)
     assert m.take_outbox() == [expected]
-    config = parse_config(expected[3:-2])
+    assert len(body) <= 198  # fits one packet
+    config = parse_config(body)
     assert config.firmware == "arcos"
     assert config.get("drift_factor") == 0
     assert config.get("trans_vel_max") == pioneer.MAX_TRANS_VEL_MM_S
+    assert config.get("ticks_mm") == 2
+    assert config.get("firmware_version") == "facl-nav-emu 1.0"
+    assert config.get("high_temperature_shutdown") == -128
+    assert config.get("bootloader_version") == ""
+    assert config.get("gyro_fw_version") == 0
+    assert list(config.fields)[-1] == "gyro_fw_version"  # read to the last field
+
+
+def test_arcos_config_ticks_mm_follows_the_subclass() -> None:
+    # One ENCODER tick is DistConv mm: p2dx 0.84 mm (1.19 a mm), p3at 0.465 mm (2.15 a mm).
+    for subclass, ticks in (("p2dx", 1), ("p3at", 2), ("p3dx-sh", 1)):
+        m = model(subclass, "arcos")
+        assert parse_config(m._config_body()).get("ticks_mm") == ticks
+
+
+@pytest.mark.parametrize(
+    ("cut", "last"),
+    [
+        (len(ARCOS_THROUGH_DRIFT), "drift_factor"),  # an ARCOS that stops at DRIFTFACTOR
+        (len(ARCOS_THROUGH_DRIFT) + len(ARCOS_THROUGH_CHARGE), "powerbot_charge_threshold"),
+        (len(ARCOS_THROUGH_DRIFT) + 3, "aux3_baud"),  # half of TICKSMM: not read
+        (len(ARCOS_THROUGH_DRIFT) + 10, "shutdown_decivolts"),  # version string without NUL
+    ],
+    ids=["drift-factor", "mobilesim", "half-field", "open-string"],
+)
+def test_shorter_arcos_config_read_as_far_as_it_goes(cut: int, last: str) -> None:
+    whole = ARCOS_THROUGH_DRIFT + ARCOS_THROUGH_CHARGE + ARCOS_REST
+    config = parse_config(p2os_config_fields("p3dx") + whole[:cut])
+    assert config.firmware == "arcos"
+    assert list(config.fields)[-1] == last
+    assert config.get("watchdog_ms") == 2000 and config.get("drift_factor") == 0
 
 
 @pytest.mark.parametrize("firmware", ["p2os", "arcos"])

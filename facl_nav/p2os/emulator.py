@@ -2,7 +2,8 @@
 
 :class:`RobotModel` is the robot: the P2OS state machine (SYNC0/1/2 with the SYNC2 identity,
 OPEN, CLOSE, commands) and the body (a :class:`~facl_nav.envs.world.World` following VEL and
-RVEL with the acceleration limits of :mod:`facl_nav.envs.pioneer`). Every 100 ms cycle,
+RVEL with the acceleration limits of :mod:`facl_nav.envs.pioneer`; MOVE, HEAD and DHEAD are
+position servos on the same limits, see ``docs/p2os.md``). Every 100 ms cycle,
 while open, it sends a standard SIP with the pose and the sonars encoded with the robot's
 conversion factors (p2dx by default). It moves only when its motors are enabled, stops when
 no client packet arrived for 2 s (watchdog) and resumes the last setpoint on the next packet.
@@ -58,6 +59,7 @@ from facl_nav.envs.world import World
 from facl_nav.p2os.codec import CommandPacket, Decoder, ProtocolError, encode_packet, parse_command
 from facl_nav.p2os.params import DEFAULT_SUBCLASS, RobotParams, params_for
 from facl_nav.p2os.protocol import (
+    ARCOS_ONLY_COMMANDS,
     ENCODER_PACKET,
     IO_PACKET,
     SIP_CYCLE_S,
@@ -85,6 +87,15 @@ log = logging.getLogger(__name__)
 BATTERY_V = 12.5
 #: Analog inputs the IO packet reports (all read 0).
 IO_ANALOG_INPUTS = 8
+#: A MOVE holds still once its distance is covered to within this (m).
+MOVE_DEADBAND_M = 0.0005
+#: A HEAD / DHEAD holds still once its heading is reached to within this (rad): about one
+#: THPOS unit (360 / 4096 deg).
+HEADING_DEADBAND_RAD = math.radians(0.1)
+#: The firmware version string the emulated ARCOS sends in CONFIG.
+ARCOS_FIRMWARE_VERSION = "facl-nav-emu 1.0"
+#: TEMPERATURE / HIGHTEMPSHUTDOWN value that means "no temperature sensor" (deg C).
+NO_TEMPERATURE = -128
 
 
 def default_firmware(subclass: str) -> str:
@@ -152,6 +163,21 @@ class Faults:
             raise EmulatorArgumentError(
                 "seed", f"seed must be an integer >= 0 or None, got {self.seed!r}"
             )
+
+
+@dataclass(frozen=True)
+class AxisGoal:
+    """A position command in force on one axis (MOVE on translation, HEAD/DHEAD on rotation).
+
+    Attributes:
+        target: where the axis servoes to: mean wheel travel since power-on (mm) for a MOVE,
+            a heading in the world frame (rad) for HEAD / DHEAD.
+        speed: the speed cap taken from SETV (m/s) or SETRV (rad/s) when the command came;
+            a later SETV / SETRV applies to the next command, not this one.
+    """
+
+    target: float
+    speed: float
 
 
 class RobotModel:
@@ -232,6 +258,10 @@ class RobotModel:
         self.sonar_on = True
         self.setpoint = (0.0, 0.0)  # (m/s, rad/s)
         self.velocity = (0.0, 0.0)  # driven by the motors (m/s, rad/s)
+        #: The MOVE in force (translation position servo), or None: velocity control.
+        self.move_goal: AxisGoal | None = None
+        #: The HEAD / DHEAD in force (heading servo), or None: rotational velocity control.
+        self.heading_goal: AxisGoal | None = None
         #: What the body did in the last cycle (m/s, rad/s): 0 when pushing a wall.
         self.measured = (0.0, 0.0)
         #: Wheel travel since power-on (mm), the encoders' source.
@@ -315,10 +345,14 @@ class RobotModel:
                 self.enabled = False
                 self.sonar_on = True
                 self.setpoint = (0.0, 0.0)
+                self._abandon_goals()
             return
         self.log.append((t, command_name(cmd), arg))
         value = arg if isinstance(arg, int) else 0
         if cmd == Command.PULSE or cmd == Command.OPEN:
+            return
+        if self.firmware == P2OS and cmd in ARCOS_ONLY_COMMANDS:
+            log.debug("emulator: P2OS has no command %s: ignored", command_name(cmd))
             return
         if cmd == Command.CLOSE:
             self.is_open = False
@@ -326,17 +360,26 @@ class RobotModel:
             self.enabled = False
             self.setpoint = (0.0, 0.0)
             self.velocity = (0.0, 0.0)
+            self._abandon_goals()
             self.encoder_stream = self.io_stream = False
         elif cmd == Command.ENABLE:
             self.enabled = value != 0
+            if not self.enabled:  # motors off abandon a position command (as MobileSim)
+                self._abandon_goals()
         elif cmd == Command.SETO:
             self._origin = tuple(self.world.pose)
         elif cmd == Command.VEL:
             v = max(-self.max_trans, min(self.max_trans, value / 1000.0))
             self.setpoint = (v, self.setpoint[1])
-        elif cmd == Command.RVEL:
+            self.move_goal = None
+        elif cmd in (Command.RVEL, Command.ROTATE):  # ROTATE: RVEL's old number (ARCOS)
             w = max(-self.max_rot, min(self.max_rot, math.radians(value)))
             self.setpoint = (self.setpoint[0], w)
+            self.heading_goal = None
+        elif cmd == Command.MOVE:
+            self._move(value)
+        elif cmd in (Command.HEAD, Command.DHEAD):
+            self._turn(cmd, value)
         elif cmd == Command.VEL2:
             raw = value & 0xFFFF
             left, right = ((raw >> 8) ^ 0x80) - 0x80, ((raw & 0xFF) ^ 0x80) - 0x80
@@ -344,6 +387,7 @@ class RobotModel:
             v = max(-self.max_trans, min(self.max_trans, (left_mm + right_mm) / 2000.0))
             w = (right_mm - left_mm) / 2.0 * self.params.diff_conv
             self.setpoint = (v, max(-self.max_rot, min(self.max_rot, w)))
+            self.move_goal = self.heading_goal = None  # wheel velocities replace both
         elif cmd == Command.ENCODER:
             self.encoder_stream = value >= 2
             if value >= 1:
@@ -354,9 +398,11 @@ class RobotModel:
                 self.outbox.append(encode_packet(self.io_body()))
         elif cmd == Command.STOP:
             self.setpoint = (0.0, 0.0)
+            self.move_goal = self.heading_goal = None
         elif cmd == Command.E_STOP:
             self.setpoint = (0.0, 0.0)
             self.velocity = (0.0, 0.0)
+            self.move_goal = self.heading_goal = None
         elif cmd == Command.SONAR:
             self.sonar_on = value != 0
         elif cmd == Command.CONFIG:
@@ -371,6 +417,65 @@ class RobotModel:
         else:
             # As the firmware does with a command it does not run: ignored, no answer.
             log.debug("emulator: command %s is not emulated", command_name(cmd))
+
+    def _move(self, distance_mm: int) -> None:
+        """MOVE: translate ``distance_mm`` (signed mm) from here at the SETV speed, then hold.
+
+        Ignored with the motors disabled (as MobileSim does). It replaces a VEL setpoint and
+        leaves the rotation as it is.
+        """
+        if not self.enabled:
+            return
+        self.move_goal = AxisGoal(self.travel_mm() + distance_mm, self.max_trans)
+
+    def _turn(self, cmd: int, degrees: int) -> None:
+        """HEAD: turn to ``degrees`` in the odometry frame; DHEAD: turn by ``degrees``.
+
+        Both turn the shorter way at the SETRV speed and hold the heading; positive is
+        counter-clockwise. P2OS's DHEAD counts from the present heading; ARCOS's from the
+        heading setpoint (the SIP's CONTROL) when a heading command is in force. Ignored
+        with the motors disabled. It replaces an RVEL setpoint and leaves the translation.
+        """
+        if not self.enabled:
+            return
+        if cmd == Command.HEAD:
+            target = self._origin[2] + math.radians(degrees)
+        else:
+            base = self.world.pose[2]
+            if self.firmware == ARCOS and self.heading_goal is not None:
+                base = self.heading_goal.target
+            target = base + math.radians(degrees)
+        self.heading_goal = AxisGoal(wrap_angle(target), self.max_rot)
+
+    def _abandon_goals(self) -> None:
+        """Drop the position commands in force and the speeds their servo was asking for
+        (a VEL / RVEL setpoint of an axis without one is kept)."""
+        v, w = self.setpoint
+        if self.move_goal is not None:
+            v = 0.0
+        if self.heading_goal is not None:
+            w = 0.0
+        self.setpoint = (v, w)
+        self.move_goal = self.heading_goal = None
+
+    def travel_mm(self) -> float:
+        """Mean wheel travel since power-on (mm, signed): what the encoders measured."""
+        return (self.wheel_mm[0] + self.wheel_mm[1]) / 2.0
+
+    def _servo(self, dt: float) -> None:
+        """Turn the position commands in force into this cycle's velocity setpoint."""
+        v, w = self.setpoint
+        if self.move_goal is not None:
+            remaining = (self.move_goal.target - self.travel_mm()) / 1000.0
+            v = _profile_speed(
+                remaining, self.move_goal.speed, pioneer.TRANS_ACCEL, dt, MOVE_DEADBAND_M
+            )
+        if self.heading_goal is not None:
+            remaining = wrap_angle(self.heading_goal.target - self.world.pose[2])
+            w = _profile_speed(
+                remaining, self.heading_goal.speed, pioneer.ROT_ACCEL, dt, HEADING_DEADBAND_RAD
+            )
+        self.setpoint = (v, w)
 
     def encoder_body(self) -> bytes:
         """The ENCODER packet (0x90): left and right wheel ticks, S4 each."""
@@ -387,6 +492,15 @@ class RobotModel:
         )
 
     def _config_body(self) -> bytes:
+        """The CONFIG packet (0x20): through WATCHDOG for P2OS, every field for ARCOS.
+
+        The values are the emulated robot's own: its speed and acceleration limits
+        (``pioneer.py``, SETV / SETRV), its 100 ms cycle and 2 s watchdog, its encoder
+        resolution (TICKSMM: one ENCODER tick per DistConv mm, rounded, as the field is an
+        integer), and 0 for what it does not have (gyro, lateral motion, charger, power
+        board, switchable power, a shutdown voltage or state of charge: its battery stays
+        at 12.5 V); HIGHTEMPSHUTDOWN -128: no temperature sensor, as the SIP's TEMPERATURE.
+        """
         values: dict[str, int | str] = {
             "robot_type": self.robot_class,
             "subtype": self.identity.subclass,
@@ -435,6 +549,30 @@ class RobotModel:
                     "reset_baud": 0,
                     "gyro_type": 0,
                     "drift_factor": 0,
+                    "aux2_baud": 0,
+                    "aux3_baud": 0,
+                    "ticks_mm": max(1, round(1.0 / self.params.dist_conv)),
+                    "shutdown_decivolts": 0,
+                    "firmware_version": ARCOS_FIRMWARE_VERSION,
+                    "gyro_cw": 0,
+                    "gyro_ccw": 0,
+                    "kinematics_delay": 0,
+                    "lat_vel_top": 0,
+                    "lat_accel_top": 0,
+                    "lat_vel_max": 0,
+                    "lat_accel": 0,
+                    "lat_decel": 0,
+                    "powerbot_charge_threshold": 0,
+                    "pdb_port": 0,
+                    "gyro_rate_limit": 0,
+                    "high_temperature_shutdown": NO_TEMPERATURE,
+                    "power_bits": 0,
+                    "battery_type": 0,
+                    "state_of_charge_low": 0,
+                    "state_of_charge_shutdown": 0,
+                    "bootloader_version": "",
+                    "config_flags": 0,
+                    "gyro_fw_version": 0,
                 }
             )
         return encode_config(values)
@@ -448,6 +586,8 @@ class RobotModel:
             log.info("emulator: watchdog: no client packet for %.1f s, stopping", WATCHDOG_S)
             self.watchdog_tripped = True
         drive = self.is_open and self.enabled and not self.watchdog_tripped
+        if drive:
+            self._servo(dt)
         target = self.setpoint if drive else (0.0, 0.0)
         v = _approach(self.velocity[0], target[0], pioneer.TRANS_ACCEL * dt)
         w = _approach(self.velocity[1], target[1], pioneer.ROT_ACCEL * dt)
@@ -504,6 +644,10 @@ class RobotModel:
                 self._sonar_next = (i + 1) % pioneer.NUM_SONARS
                 sonar.append((i, min(0xFFFF, int(round(ranges[i] * 1000.0 / p.range_conv)))))
         th_raw = int(round(th / p.angle_conv)) % HEADING_UNITS
+        control_raw = th_raw  # the heading servo's setpoint: the heading itself, or HEAD's
+        if self.heading_goal is not None:
+            control = wrap_angle(self.heading_goal.target - self._origin[2])
+            control_raw = int(round(control / p.angle_conv)) % HEADING_UNITS
         extra = struct.pack("<HBBB", 0, 0, 0, self.digout & 0xFF)
         if self.firmware == ARCOS:
             extra += encode_arcos_tail(
@@ -522,7 +666,7 @@ class RobotModel:
             right_vel_raw=int(round(right_mm / p.vel_conv)),
             battery_decivolts=int(round(BATTERY_V * 10)),
             stall_bumpers=stall,
-            control_raw=th_raw,
+            control_raw=control_raw,
             flags=(0x0001 if self.enabled else 0) | (0x0002 if self.sonar_on else 0),
             compass_raw=0,
             sonar=sonar,
@@ -578,6 +722,23 @@ def _checked_start(
         raise EmulatorArgumentError("start", f"{exc}; {allowed}") from None
     assert checked is not None
     return checked
+
+
+def _profile_speed(remaining: float, cap: float, accel: float, dt: float, deadband: float) -> float:
+    """The signed speed towards a goal ``remaining`` away (m or rad; m/s or rad/s).
+
+    A trapezoidal profile, as the firmware manuals describe their position commands: at
+    most ``cap``, slow enough to stop at the goal decelerating at ``accel``, and no more
+    than covers the rest in one cycle of ``dt`` s; 0 within ``deadband`` of the goal.
+    The braking bound is the discrete one: from ``v``, cycles of ``v``, ``v - accel dt``,
+    ... cover ``v (v + accel dt) / (2 accel)``, which must not exceed the distance left.
+    """
+    distance = abs(remaining)
+    if distance <= deadband:
+        return 0.0
+    step = accel * dt
+    braking = (math.sqrt(step * step + 8.0 * accel * distance) - step) / 2.0
+    return math.copysign(min(cap, braking, distance / dt), remaining)
 
 
 def _approach(value: float, target: float, step: float) -> float:

@@ -61,6 +61,10 @@ class Command(IntEnum):
     E_STOP = 55
 
 
+#: Commands P2OS's command table does not have (the Pioneer 2 manuals list no number 9):
+#: a P2OS robot ignores them without an answer. ARCOS takes ROTATE as RVEL.
+ARCOS_ONLY_COMMANDS = frozenset({Command.ROTATE})
+
 #: Human-readable command names by number; SYNC0/1/2 share numbers with PULSE/OPEN/CLOSE,
 #: and the name used here is the one that applies once the connection is open.
 COMMAND_NAMES: dict[int, str] = {

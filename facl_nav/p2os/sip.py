@@ -405,21 +405,24 @@ def encode_sync2(identity: RobotIdentity) -> bytes:
 # ----------------------------------------------------------------------------- CONFIG packet
 
 #: Fields of the CONFIG packet in order: (name, kind) with kind ``s`` a NUL-terminated
-#: string, ``B`` a byte, ``H`` an unsigned 16-bit int, ``h`` a signed 16-bit int.
-#: Older firmware stops earlier; the parser keeps what is there.
+#: string, ``B`` / ``b`` an unsigned / signed byte, ``H`` / ``h`` an unsigned / signed
+#: 16-bit int, ``I`` an unsigned 32-bit int (all little-endian). The order and types are
+#: those ARIA's ``ArRobotConfigPacketReader`` reads. P2OS stops at ``watchdog_ms``; ARCOS
+#: versions stop at different places (MobileSim after ``powerbot_charge_threshold``);
+#: the parser keeps what is there.
 CONFIG_FIELDS: tuple[tuple[str, str], ...] = (
     ("robot_type", "s"),
     ("subtype", "s"),
     ("serial_number", "s"),
     ("four_motors", "B"),
-    ("rot_vel_top", "H"),
-    ("trans_vel_top", "H"),
-    ("rot_accel_top", "H"),
-    ("trans_accel_top", "H"),
+    ("rot_vel_top", "H"),  # deg/s
+    ("trans_vel_top", "H"),  # mm/s
+    ("rot_accel_top", "H"),  # deg/s^2
+    ("trans_accel_top", "H"),  # mm/s^2
     ("pwm_max", "H"),
     ("name", "s"),
     ("sip_cycle_ms", "B"),
-    ("host_baud", "B"),
+    ("host_baud", "B"),  # 0 9600, 1 19200, 2 38400, 3 57600, 4 115200
     ("aux_baud", "B"),
     ("gripper", "H"),
     ("front_sonar", "H"),
@@ -427,13 +430,14 @@ CONFIG_FIELDS: tuple[tuple[str, str], ...] = (
     ("low_battery_decivolts", "H"),
     ("rev_count", "H"),
     ("watchdog_ms", "H"),
+    # P2OS ends here; ARCOS goes on.
     ("normal_motor_packets", "B"),
     ("stall_val", "H"),
     ("stall_count", "H"),
     ("joy_vel", "H"),
     ("joy_rot_vel", "H"),
-    ("rot_vel_max", "H"),
-    ("trans_vel_max", "H"),
+    ("rot_vel_max", "H"),  # deg/s
+    ("trans_vel_max", "H"),  # mm/s
     ("rot_accel", "H"),
     ("rot_decel", "H"),
     ("rot_kp", "H"),
@@ -447,10 +451,34 @@ CONFIG_FIELDS: tuple[tuple[str, str], ...] = (
     ("front_bumps", "B"),
     ("rear_bumps", "B"),
     ("charger", "B"),
-    ("sonar_cycle", "B"),
+    ("sonar_cycle", "B"),  # ms
     ("reset_baud", "B"),
     ("gyro_type", "B"),
     ("drift_factor", "h"),
+    ("aux2_baud", "B"),
+    ("aux3_baud", "B"),
+    ("ticks_mm", "H"),  # encoder ticks per mm of tire travel
+    ("shutdown_decivolts", "H"),
+    ("firmware_version", "s"),
+    ("gyro_cw", "H"),
+    ("gyro_ccw", "H"),
+    ("kinematics_delay", "B"),  # ms
+    ("lat_vel_top", "H"),  # mm/s
+    ("lat_accel_top", "H"),  # mm/s^2
+    ("lat_vel_max", "H"),
+    ("lat_accel", "H"),
+    ("lat_decel", "H"),
+    ("powerbot_charge_threshold", "H"),  # MobileSim's CONFIG ends here
+    ("pdb_port", "B"),
+    ("gyro_rate_limit", "H"),
+    ("high_temperature_shutdown", "b"),  # deg C
+    ("power_bits", "H"),
+    ("battery_type", "B"),
+    ("state_of_charge_low", "H"),
+    ("state_of_charge_shutdown", "H"),
+    ("bootloader_version", "s"),
+    ("config_flags", "I"),
+    ("gyro_fw_version", "h"),
 )
 
 
@@ -492,16 +520,12 @@ def parse_config(body: bytes) -> ConfigPacket:
                 break
             values[name] = bytes(body[i:end]).decode("latin-1")
             i = end + 1
-        elif kind == "B":
-            if i + 1 > n:
-                break
-            values[name] = body[i]
-            i += 1
         else:
-            if i + 2 > n:
+            size = struct.calcsize("<" + kind)
+            if i + size > n:
                 break
             values[name] = struct.unpack_from("<" + kind, body, i)[0]
-            i += 2
+            i += size
     return ConfigPacket(values)
 
 
@@ -514,8 +538,6 @@ def encode_config(values: dict[str, int | str]) -> bytes:
         v = values[name]
         if kind == "s":
             out += str(v).encode("latin-1") + b"\x00"
-        elif kind == "B":
-            out += struct.pack("<B", int(v))
         else:
             out += struct.pack("<" + kind, int(v))
     return bytes(out)
