@@ -2,8 +2,9 @@
 
 :class:`RobotModel` is the robot: the P2OS state machine (SYNC0/1/2 with the SYNC2 identity,
 OPEN, CLOSE, commands) and the body (a :class:`~facl_nav.envs.world.World` following VEL and
-RVEL with the acceleration limits of :mod:`facl_nav.envs.pioneer`; MOVE, HEAD and DHEAD are
-position servos on the same limits, see ``docs/p2os.md``). Every 100 ms cycle,
+RVEL with the accelerations and decelerations in force: :mod:`facl_nav.envs.pioneer`'s
+until a client changes them with SETA / SETRA; MOVE, HEAD, DHEAD and DCHEAD are position
+servos on the same limits, see ``docs/p2os.md``). Every 100 ms cycle,
 while open, it sends a standard SIP with the pose and the sonars encoded with the robot's
 conversion factors (p2dx by default). It moves only when its motors are enabled, stops when
 no client packet arrived for 2 s (watchdog) and resumes the last setpoint on the next packet.
@@ -89,9 +90,14 @@ BATTERY_V = 12.5
 IO_ANALOG_INPUTS = 8
 #: A MOVE holds still once its distance is covered to within this (m).
 MOVE_DEADBAND_M = 0.0005
-#: A HEAD / DHEAD holds still once its heading is reached to within this (rad): about one
-#: THPOS unit (360 / 4096 deg).
+#: A HEAD / DHEAD / DCHEAD holds still once its heading is reached to within this (rad):
+#: about one THPOS unit (360 / 4096 deg).
 HEADING_DEADBAND_RAD = math.radians(0.1)
+#: The acceleration tops the emulated robot reports in CONFIG (TRANSACCTOP mm/s^2,
+#: ROTACCTOP deg/s^2): ``pioneer.py``'s accelerations, also the defaults in force. SETA /
+#: SETRA cannot go above them (ARIA: "cannot be set above this in firmware").
+TRANS_ACCEL_TOP_MM_S2 = round(pioneer.TRANS_ACCEL * 1000.0)
+ROT_ACCEL_TOP_DEG_S2 = round(math.degrees(pioneer.ROT_ACCEL))
 #: The firmware version string the emulated ARCOS sends in CONFIG.
 ARCOS_FIRMWARE_VERSION = "facl-nav-emu 1.0"
 #: TEMPERATURE / HIGHTEMPSHUTDOWN value that means "no temperature sensor" (deg C).
@@ -165,13 +171,39 @@ class Faults:
             )
 
 
+@dataclass
+class Accelerations:
+    """The accelerations and decelerations in force, in the firmware's integer units.
+
+    SETA sets ``trans_accel`` (a positive argument) or ``trans_decel`` (a negative one),
+    mm/s^2; SETRA ``rot_accel`` / ``rot_decel``, deg/s^2; each capped at the CONFIG top
+    (TRANSACCTOP, ROTACCTOP). The defaults are the tops. A speed growing in magnitude
+    changes at the acceleration, a speed shrinking (or reversing, down to 0) at the
+    deceleration.
+    """
+
+    trans_accel: int = TRANS_ACCEL_TOP_MM_S2
+    trans_decel: int = TRANS_ACCEL_TOP_MM_S2
+    rot_accel: int = ROT_ACCEL_TOP_DEG_S2
+    rot_decel: int = ROT_ACCEL_TOP_DEG_S2
+
+    def trans(self) -> tuple[float, float]:
+        """(acceleration, deceleration) of translation, m/s^2."""
+        return self.trans_accel / 1000.0, self.trans_decel / 1000.0
+
+    def rot(self) -> tuple[float, float]:
+        """(acceleration, deceleration) of rotation, rad/s^2."""
+        return math.radians(self.rot_accel), math.radians(self.rot_decel)
+
+
 @dataclass(frozen=True)
 class AxisGoal:
-    """A position command in force on one axis (MOVE on translation, HEAD/DHEAD on rotation).
+    """A position command in force on one axis (MOVE on translation, HEAD / DHEAD / DCHEAD
+    on rotation).
 
     Attributes:
         target: where the axis servoes to: mean wheel travel since power-on (mm) for a MOVE,
-            a heading in the world frame (rad) for HEAD / DHEAD.
+            a heading in the world frame (rad) for HEAD / DHEAD / DCHEAD.
         speed: the speed cap taken from SETV (m/s) or SETRV (rad/s) when the command came;
             a later SETV / SETRV applies to the next command, not this one.
     """
@@ -244,6 +276,8 @@ class RobotModel:
         self.params: RobotParams = params_for(subclass)
         self.max_trans = pioneer.MAX_TRANS_VEL_MM_S / 1000.0
         self.max_rot = math.radians(pioneer.MAX_ROT_VEL_DEG_S)
+        #: The accelerations and decelerations in force (SETA / SETRA).
+        self.accel = Accelerations()
         self._check_name()
         self.sonars_per_sip = int(sonars_per_sip)
         self.faults = faults or Faults()
@@ -260,7 +294,8 @@ class RobotModel:
         self.velocity = (0.0, 0.0)  # driven by the motors (m/s, rad/s)
         #: The MOVE in force (translation position servo), or None: velocity control.
         self.move_goal: AxisGoal | None = None
-        #: The HEAD / DHEAD in force (heading servo), or None: rotational velocity control.
+        #: The HEAD / DHEAD / DCHEAD in force (heading servo), or None: rotational velocity
+        #: control.
         self.heading_goal: AxisGoal | None = None
         #: What the body did in the last cycle (m/s, rad/s): 0 when pushing a wall.
         self.measured = (0.0, 0.0)
@@ -378,7 +413,7 @@ class RobotModel:
             self.heading_goal = None
         elif cmd == Command.MOVE:
             self._move(value)
-        elif cmd in (Command.HEAD, Command.DHEAD):
+        elif cmd in (Command.HEAD, Command.DHEAD, Command.DCHEAD):
             self._turn(cmd, value)
         elif cmd == Command.VEL2:
             raw = value & 0xFFFF
@@ -412,8 +447,10 @@ class RobotModel:
             self.max_trans = min(abs(value), pioneer.MAX_TRANS_VEL_MM_S) / 1000.0
         elif cmd == Command.SETRV:
             self.max_rot = math.radians(min(abs(value), pioneer.MAX_ROT_VEL_DEG_S))
-        elif cmd in (Command.SETA, Command.SETRA, Command.BUMPSTALL):
-            pass  # accepted; the emulator keeps the pioneer acceleration limits
+        elif cmd in (Command.SETA, Command.SETRA):
+            self._set_acceleration(cmd, value)
+        elif cmd == Command.BUMPSTALL:
+            pass  # accepted: a contact always sets the bumper and stall bits (docs/p2os.md)
         else:
             # As the firmware does with a command it does not run: ignored, no answer.
             log.debug("emulator: command %s is not emulated", command_name(cmd))
@@ -428,13 +465,36 @@ class RobotModel:
             return
         self.move_goal = AxisGoal(self.travel_mm() + distance_mm, self.max_trans)
 
-    def _turn(self, cmd: int, degrees: int) -> None:
-        """HEAD: turn to ``degrees`` in the odometry frame; DHEAD: turn by ``degrees``.
+    def _set_acceleration(self, cmd: int, value: int) -> None:
+        """SETA (mm/s^2) / SETRA (deg/s^2): a positive argument sets the acceleration, a
+        negative one the deceleration, capped at the CONFIG top; 0 (no sign, and no
+        acceleration the motors could run) changes nothing. In force at once, for every
+        motion command, the one under way included."""
+        if value == 0:
+            log.debug("emulator: %s 0 ignored", command_name(cmd))
+            return
+        a = self.accel
+        if cmd == Command.SETA:
+            rate = min(abs(value), TRANS_ACCEL_TOP_MM_S2)
+            if value > 0:
+                a.trans_accel = rate
+            else:
+                a.trans_decel = rate
+        else:
+            rate = min(abs(value), ROT_ACCEL_TOP_DEG_S2)
+            if value > 0:
+                a.rot_accel = rate
+            else:
+                a.rot_decel = rate
 
-        Both turn the shorter way at the SETRV speed and hold the heading; positive is
-        counter-clockwise. P2OS's DHEAD counts from the present heading; ARCOS's from the
-        heading setpoint (the SIP's CONTROL) when a heading command is in force. Ignored
-        with the motors disabled. It replaces an RVEL setpoint and leaves the translation.
+    def _turn(self, cmd: int, degrees: int) -> None:
+        """HEAD: turn to ``degrees`` in the odometry frame; DHEAD, DCHEAD: turn by ``degrees``.
+
+        All turn the shorter way at the SETRV speed and hold the heading; positive is
+        counter-clockwise. P2OS's DHEAD counts from the present heading; ARCOS's DHEAD and
+        either firmware's DCHEAD from the heading setpoint (the SIP's CONTROL) when a
+        heading command is in force, else from the present heading. Ignored with the
+        motors disabled. It replaces an RVEL setpoint and leaves the translation.
         """
         if not self.enabled:
             return
@@ -442,7 +502,8 @@ class RobotModel:
             target = self._origin[2] + math.radians(degrees)
         else:
             base = self.world.pose[2]
-            if self.firmware == ARCOS and self.heading_goal is not None:
+            from_setpoint = cmd == Command.DCHEAD or self.firmware == ARCOS
+            if from_setpoint and self.heading_goal is not None:
                 base = self.heading_goal.target
             target = base + math.radians(degrees)
         self.heading_goal = AxisGoal(wrap_angle(target), self.max_rot)
@@ -467,14 +528,12 @@ class RobotModel:
         v, w = self.setpoint
         if self.move_goal is not None:
             remaining = (self.move_goal.target - self.travel_mm()) / 1000.0
-            v = _profile_speed(
-                remaining, self.move_goal.speed, pioneer.TRANS_ACCEL, dt, MOVE_DEADBAND_M
-            )
+            decel = self.accel.trans()[1]
+            v = _profile_speed(remaining, self.move_goal.speed, decel, dt, MOVE_DEADBAND_M)
         if self.heading_goal is not None:
             remaining = wrap_angle(self.heading_goal.target - self.world.pose[2])
-            w = _profile_speed(
-                remaining, self.heading_goal.speed, pioneer.ROT_ACCEL, dt, HEADING_DEADBAND_RAD
-            )
+            decel = self.accel.rot()[1]
+            w = _profile_speed(remaining, self.heading_goal.speed, decel, dt, HEADING_DEADBAND_RAD)
         self.setpoint = (v, w)
 
     def encoder_body(self) -> bytes:
@@ -494,8 +553,9 @@ class RobotModel:
     def _config_body(self) -> bytes:
         """The CONFIG packet (0x20): through WATCHDOG for P2OS, every field for ARCOS.
 
-        The values are the emulated robot's own: its speed and acceleration limits
-        (``pioneer.py``, SETV / SETRV), its 100 ms cycle and 2 s watchdog, its encoder
+        The values are the emulated robot's own: its speed and acceleration tops
+        (``pioneer.py``), the speed limits and accelerations in force (SETV / SETRV, SETA /
+        SETRA), its 100 ms cycle and 2 s watchdog, its encoder
         resolution (TICKSMM: one ENCODER tick per DistConv mm, rounded, as the field is an
         integer), and 0 for what it does not have (gyro, lateral motion, charger, power
         board, switchable power, a shutdown voltage or state of charge: its battery stays
@@ -508,8 +568,8 @@ class RobotModel:
             "four_motors": 0,
             "rot_vel_top": int(pioneer.MAX_ROT_VEL_DEG_S),
             "trans_vel_top": int(pioneer.MAX_TRANS_VEL_MM_S),
-            "rot_accel_top": int(math.degrees(pioneer.ROT_ACCEL)),
-            "trans_accel_top": int(pioneer.TRANS_ACCEL * 1000),
+            "rot_accel_top": ROT_ACCEL_TOP_DEG_S2,
+            "trans_accel_top": TRANS_ACCEL_TOP_MM_S2,
             "pwm_max": 1000,
             "name": self.identity.name,
             "sip_cycle_ms": int(SIP_CYCLE_S * 1000),
@@ -532,13 +592,13 @@ class RobotModel:
                     "joy_rot_vel": 50,
                     "rot_vel_max": int(math.degrees(self.max_rot)),
                     "trans_vel_max": int(self.max_trans * 1000),
-                    "rot_accel": int(math.degrees(pioneer.ROT_ACCEL)),
-                    "rot_decel": int(math.degrees(pioneer.ROT_ACCEL)),
+                    "rot_accel": self.accel.rot_accel,
+                    "rot_decel": self.accel.rot_decel,
                     "rot_kp": 40,
                     "rot_kv": 20,
                     "rot_ki": 0,
-                    "trans_accel": int(pioneer.TRANS_ACCEL * 1000),
-                    "trans_decel": int(pioneer.TRANS_ACCEL * 1000),
+                    "trans_accel": self.accel.trans_accel,
+                    "trans_decel": self.accel.trans_decel,
                     "trans_kp": 40,
                     "trans_kv": 20,
                     "trans_ki": 0,
@@ -580,7 +640,7 @@ class RobotModel:
     # ------------------------------------------------------------------ the 100 ms cycle
 
     def tick(self, now: float | None = None, dt: float = pioneer.CONTROL_PERIOD) -> None:
-        """One SIP cycle: watchdog, motors (acceleration-limited), world, then a SIP."""
+        """One SIP cycle: watchdog, motors (at the accelerations in force), world, a SIP."""
         t = time.monotonic() if now is None else now
         if self.is_open and not self.watchdog_tripped and t - self.last_packet > WATCHDOG_S:
             log.info("emulator: watchdog: no client packet for %.1f s, stopping", WATCHDOG_S)
@@ -589,8 +649,8 @@ class RobotModel:
         if drive:
             self._servo(dt)
         target = self.setpoint if drive else (0.0, 0.0)
-        v = _approach(self.velocity[0], target[0], pioneer.TRANS_ACCEL * dt)
-        w = _approach(self.velocity[1], target[1], pioneer.ROT_ACCEL * dt)
+        v = _ramp(self.velocity[0], target[0], *self.accel.trans(), dt)
+        w = _ramp(self.velocity[1], target[1], *self.accel.rot(), dt)
         self.velocity = (v, w)
         if v or w:
             x0, y0, th0 = self.world.pose
@@ -724,21 +784,38 @@ def _checked_start(
     return checked
 
 
-def _profile_speed(remaining: float, cap: float, accel: float, dt: float, deadband: float) -> float:
+def _profile_speed(remaining: float, cap: float, decel: float, dt: float, deadband: float) -> float:
     """The signed speed towards a goal ``remaining`` away (m or rad; m/s or rad/s).
 
     A trapezoidal profile, as the firmware manuals describe their position commands: at
-    most ``cap``, slow enough to stop at the goal decelerating at ``accel``, and no more
+    most ``cap``, slow enough to stop at the goal decelerating at ``decel``, and no more
     than covers the rest in one cycle of ``dt`` s; 0 within ``deadband`` of the goal.
-    The braking bound is the discrete one: from ``v``, cycles of ``v``, ``v - accel dt``,
-    ... cover ``v (v + accel dt) / (2 accel)``, which must not exceed the distance left.
+    The braking bound is the discrete one: from ``v``, cycles of ``v``, ``v - decel dt``,
+    ... cover ``v (v + decel dt) / (2 decel)``, which must not exceed the distance left.
+    (The acceleration up to that speed is the motors' own, :func:`_ramp`.)
     """
     distance = abs(remaining)
     if distance <= deadband:
         return 0.0
-    step = accel * dt
-    braking = (math.sqrt(step * step + 8.0 * accel * distance) - step) / 2.0
+    step = decel * dt
+    braking = (math.sqrt(step * step + 8.0 * decel * distance) - step) / 2.0
     return math.copysign(min(cap, braking, distance / dt), remaining)
+
+
+def _ramp(value: float, target: float, accel: float, decel: float, dt: float) -> float:
+    """One cycle of ``dt`` s of the motors on one axis: ``value`` towards ``target``.
+
+    A speed growing in magnitude changes at ``accel``, one shrinking at ``decel``; a
+    reversal brakes to 0 at ``decel``, then speeds up the other way at ``accel`` for the
+    rest of the cycle.
+    """
+    if value * target < 0.0:
+        stop_s = abs(value) / decel
+        if stop_s >= dt:
+            return _approach(value, 0.0, decel * dt)
+        return _approach(0.0, target, accel * (dt - stop_s))
+    rate = accel if abs(target) > abs(value) else decel
+    return _approach(value, target, rate * dt)
 
 
 def _approach(value: float, target: float, step: float) -> float:

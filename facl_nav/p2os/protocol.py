@@ -52,6 +52,7 @@ class Command(IntEnum):
     CONFIG = 18
     ENCODER = 19
     RVEL = 21
+    DCHEAD = 22
     SETRA = 23
     SONAR = 28
     STOP = 29
@@ -84,6 +85,7 @@ COMMAND_NAMES: dict[int, str] = {
     18: "CONFIG",
     19: "ENCODER",
     21: "RVEL",
+    22: "DCHEAD",
     23: "SETRA",
     28: "SONAR",
     29: "STOP",
