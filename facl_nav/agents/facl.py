@@ -40,6 +40,19 @@ numbers (also written next to the code that implements each of them):
 The executed action is the one whose qualities are updated: the elected indices that make
 the global action are the ones added to the actor trace.
 
+The greedy policy (``predict(deterministic=True)``) reads the learned table in one of two
+ways (:attr:`FACLParams.greedy_readout`):
+
+* ``"weighted"`` (the paper's): each firing rule elects its best-quality action and (4)
+  sums them, weighted by phi.
+* ``"consensus"`` (a departure, the fused v1 preset's): the one candidate action ``u`` with
+  the largest phi-weighted quality ``sum_i phi_i q_i(u)``, the greedy action of the fuzzy
+  quality function (3) if every firing rule elected the same ``u``. When firing rules elect
+  opposite turns of about equal weight, the weighted sum (4) cancels them into no turn at
+  all, a stable point in front of an obstacle (benchmarks/RESULTS.md, "the greedy
+  readout"); the consensus takes the side the rules value most together. Training is
+  the paper's with either readout.
+
 Two implementations of one step give the same numbers: a plain-numpy reference
 (``fast=False``, readable) and a numba kernel (``fast=True``, the default). Both draw the
 exploration vectors ``psi`` from the agent's numpy Generator in the same blocks, and both
@@ -74,6 +87,8 @@ FORMAT_VERSION = 2
 READABLE_FORMATS = (1, 2)
 #: Number of elections after which the directed-exploration term (24) is taken as 0.
 DIRECTED_HORIZON = 64
+#: How the greedy policy reads the rules (:attr:`FACLParams.greedy_readout`).
+GREEDY_READOUTS = ("weighted", "consensus")
 #: Exploration vectors drawn per refill of the psi stream (about this many numbers).
 PSI_BLOCK_NUMBERS = 1 << 16
 
@@ -100,6 +115,8 @@ class FACLParams:
         delta_bar_delta: adapt the critic rates (13); False keeps them at beta0.
         directed: use the directed exploration (24)-(25).
         trace_floor: traces below this are set to 0.
+        greedy_readout: how the greedy policy reads the rules (module docstring):
+            ``"weighted"``, the paper's (4), or ``"consensus"``.
     """
 
     gamma: float = 0.9
@@ -130,8 +147,14 @@ class FACLParams:
     delta_bar_delta: bool = True
     directed: bool = True
     trace_floor: float = 1e-12
+    greedy_readout: str = "weighted"
 
     def __post_init__(self) -> None:
+        if self.greedy_readout not in GREEDY_READOUTS:
+            raise ValueError(
+                f"greedy_readout must be one of {', '.join(GREEDY_READOUTS)}, "
+                f"got {self.greedy_readout!r}"
+            )
         for name in ("gamma", "lam", "lam_actor", "rho", "dbd_decrease", "dbd_average"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
@@ -558,6 +581,32 @@ def nb_act(
             trans += phi[s] * actions[u, 1]
     out[0] = rot
     out[1] = trans
+
+
+@njit(cache=True)
+def nb_consensus(x, peaks, offsets, strides, q, rules, phi, actions, out):  # pragma: no cover
+    """The greedy consensus readout: the action u with the largest sum_i phi_i q_i(u)
+    over the firing rules (the first such u on a tie); no learning."""
+    fire_kernel(x, peaks, offsets, strides, rules, phi)
+    best = 0
+    best_score = -np.inf
+    for u in range(q.shape[1]):
+        score = 0.0
+        for s in range(rules.shape[0]):
+            if phi[s] > 0.0:
+                score += phi[s] * q[rules[s], u]  # (3), every rule on u
+        if score > best_score:
+            best_score = score
+            best = u
+    out[0] = actions[best, 0]
+    out[1] = actions[best, 1]
+
+
+def consensus_action(fis: GridFIS, q: np.ndarray, actions: np.ndarray, x: np.ndarray) -> int:
+    """The numpy reference of :func:`nb_consensus`: the index of the candidate action with
+    the largest phi-weighted quality over the rules firing at ``x``."""
+    rules, phi = fis.active(x)
+    return int(np.argmax(phi @ q[rules]))
 
 
 # --- the agent ------------------------------------------------------------------------------
@@ -1060,7 +1109,8 @@ class FACL:
     ) -> tuple[np.ndarray, Any]:
         """The action for one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``.
 
-        ``deterministic=True`` elects the best-quality action of each rule; otherwise the
+        ``deterministic=True`` is the greedy policy, read as :attr:`FACLParams.greedy_readout`
+        says (the paper's: each rule's best-quality action, summed by (4)); otherwise the
         election adds the exploration terms (21)-(24) (counts are read, not changed), drawn
         from :attr:`predict_rng`, not from the training stream. Returns
         ``(action, state)`` with action ``(act_dim,)`` or ``(n, act_dim)`` float32 and
@@ -1073,8 +1123,15 @@ class FACL:
         elected = np.zeros(f.n_slots, dtype=np.int64)
         out = np.zeros(2)
         actions = np.empty((len(batch), self.action_dim), dtype=np.float32)
+        consensus = deterministic and self.params.greedy_readout == "consensus"
         for k, row in enumerate(batch):
             x = row[self.obs_index]
+            if consensus:
+                nb_consensus(
+                    x, f.peaks_flat, f.offsets, f.strides, a.q, rules, phi, self.actions, out
+                )  # fmt: skip
+                actions[k] = self._to_action(out)
+                continue
             if deterministic:
                 psi = np.ones(self._psi.shape)
             else:

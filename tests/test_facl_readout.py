@@ -1,0 +1,75 @@
+"""FACL's greedy readouts: the paper's weighted sum (4) and the consensus, worked by hand."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import facl_nav  # noqa: F401  (registers the env ids)
+from facl_nav.agents.facl import FACL, FACLParams, consensus_action, nb_act, nb_consensus
+from facl_nav.agents.fis import GridFIS, Partition
+
+TWO_RULES = GridFIS([Partition("x", (0.0, 1.0), ("low", "high"))])
+ACTIONS = np.array([[-20.0, 0.0], [0.0, 0.0], [20.0, 0.0]])  # three rotations (deg/s)
+# Rule 0 prefers -20 (a turn one way), rule 1 prefers +20 (the other way); both value
+# going straight on least.
+Q = np.array([[10.0, -5.0, 8.0], [7.0, -5.0, 9.0]])
+
+
+def _weighted(x: float) -> float:
+    f = TWO_RULES
+    rules, phi = np.zeros(f.n_slots, np.int64), np.zeros(f.n_slots)
+    elected, out = np.zeros(f.n_slots, np.int64), np.zeros(2)
+    nb_act(np.array([x]), f.peaks_flat, f.offsets, f.strides, Q, np.zeros(Q.shape, np.int64),
+           rules, phi, elected, out, np.ones((f.n_slots, 3)), 0.0, np.zeros(1), ACTIONS,
+           True)  # fmt: skip
+    return float(out[0])
+
+
+def _consensus(x: float) -> float:
+    f = TWO_RULES
+    rules, phi, out = np.zeros(f.n_slots, np.int64), np.zeros(f.n_slots), np.zeros(2)
+    nb_consensus(np.array([x]), f.peaks_flat, f.offsets, f.strides, Q, rules, phi, ACTIONS, out)
+    return float(out[0])
+
+
+def test_the_weighted_sum_cancels_opposite_turns_and_the_consensus_does_not() -> None:
+    # x = 0.5: phi = (0.5, 0.5). (4): 0.5 * -20 + 0.5 * +20 = 0, no turn at all.
+    assert _weighted(0.5) == pytest.approx(0.0)
+    # Consensus: sum_i phi_i q_i(u) = (8.5, -5, 8.5): a tie, the first (-20) wins.
+    assert _consensus(0.5) == -20.0
+    # x = 0.6: phi = (0.4, 0.6): -20 scores 0.4 * 10 + 0.6 * 7 = 8.2, +20 0.4 * 8 + 0.6 * 9 = 8.6
+    assert _consensus(0.6) == 20.0
+    assert _weighted(0.6) == pytest.approx(0.4 * -20 + 0.6 * 20)  # 4 deg/s
+    # x = 0.3: phi = (0.7, 0.3): -20 scores 9.1, +20 8.3 -> -20
+    assert _consensus(0.3) == -20.0
+    for x in (0.0, 0.3, 0.5, 0.6, 1.0):  # the numpy reference agrees
+        k = consensus_action(TWO_RULES, Q, ACTIONS, np.array([x]))
+        assert ACTIONS[k, 0] == _consensus(x)
+
+
+def test_greedy_readout_is_a_parameter_that_predict_follows_and_a_model_keeps(tmp_path) -> None:
+    env_id = "facl_nav/FusedNavigation-v1"
+    agent = FACL(gym.make(env_id), seed=1, greedy_readout="consensus").learn(2000)
+    env = gym.make(env_id)
+    task = env.unwrapped.task
+    obs, _ = env.reset(seed=3)
+    batch = [obs]
+    for _ in range(50):
+        obs, *_ = env.step(agent.predict(obs, deterministic=True)[0])
+        batch.append(obs)
+    got = agent.predict(np.stack(batch), deterministic=True)[0]
+    want = [
+        task.command_to_action(*agent.actions[consensus_action(agent.fis, agent.arrays.q,
+                                                               agent.actions, o)])
+        for o in batch
+    ]  # fmt: skip
+    np.testing.assert_allclose(got, np.stack(want))
+    path = tmp_path / "m.npz"
+    agent.save(path)
+    assert FACL.load(path).params.greedy_readout == "consensus"
+    # exploration (deterministic=False) is the paper's election either way: not consensus
+    assert agent.predict(batch[0], deterministic=False)[0].shape == (1,)
+    with pytest.raises(ValueError, match="greedy_readout must be one of weighted, consensus"):
+        FACLParams(greedy_readout="vote")
