@@ -73,3 +73,13 @@ def test_greedy_readout_is_a_parameter_that_predict_follows_and_a_model_keeps(tm
     assert agent.predict(batch[0], deterministic=False)[0].shape == (1,)
     with pytest.raises(ValueError, match="greedy_readout must be one of weighted, consensus"):
         FACLParams(greedy_readout="vote")
+
+
+def test_the_fused_v1_preset_reads_by_consensus_and_every_other_preset_by_the_paper() -> None:
+    for env_id, readout in (
+        ("facl_nav/FusedNavigation-v1", "consensus"),
+        ("facl_nav/FusedNavigation-v0", "weighted"),
+        ("facl_nav/GoalSeeking-v1", "weighted"),
+        ("facl_nav/ObstacleAvoidance-v1", "weighted"),
+    ):
+        assert FACL(gym.make(env_id)).params.greedy_readout == readout, env_id

@@ -215,24 +215,29 @@ _P_DBD = 13  # 1.0: adapt the critic rates (13); 0.0: keep them at beta0
 _P_SIZE = 14
 
 _PAPER_GOAL = {"theta": 50.0, "lam": 0.9, "lam_actor": 0.9, "rho": 0.5, "s_p": 0.1, "gamma": 0.9}
-_PAPER = {
+_PAPER: dict[str, dict[str, Any]] = {
     "goal_seeking": dict(_PAPER_GOAL),
     "obstacle_avoidance": dict(_PAPER_GOAL),
     "fused": {**_PAPER_GOAL, "theta": 20.0, "s_p": 0.9},
 }
 #: Changes of the v1 presets from the paper's, each justified by a measurement
 #: (benchmarks/RESULTS.md, "v1 presets").
-_V1_CHANGES: dict[str, dict[str, float]] = {
+_V1_CHANGES: dict[str, dict[str, Any]] = {
     # s_p 0.1 -> 0.3: on the v1 reward the paper's s_p leaves the worst of 10 seeds at 93 %,
     # 0.3 brings all 10 to 100 % (20,000 steps, 100 held-out episodes each).
     "goal_seeking": {"s_p": 0.3},
     "obstacle_avoidance": {},
-    "fused": {},
+    # The consensus readout of the greedy policy (module docstring): the same learned rules
+    # reach 87.5 % against 83.5 % with the weighted sum (4), worst seed 80 % against 79 %,
+    # +2.5 points paired (10 seeds x 100 held-out maps, 300k steps). Not for the other two:
+    # on goal seeking one seed of ten falls to 0 %, on avoidance 4/10 seeds leave the
+    # tight corner against 9/10.
+    "fused": {"greedy_readout": "consensus"},
 }
 #: Parameters per (behaviour, task version). Goal seeking and fusion are the paper's
 #: (sections 4.1, 4.3); the paper gives none for avoidance, which keeps the goal-seeking
 #: values. Version 1 changes them only where :data:`_V1_CHANGES` says.
-PRESETS: dict[tuple[str, int], dict[str, float]] = {
+PRESETS: dict[tuple[str, int], dict[str, Any]] = {
     **{(task, 0): dict(values) for task, values in _PAPER.items()},
     **{(task, 1): {**_PAPER[task], **_V1_CHANGES[task]} for task in _PAPER},
 }
