@@ -36,6 +36,11 @@ ABLATIONS = {
         "fused",
         "fused side sets at the v0 peaks 0.35 / 0.8 / 1.6 m (FACL preset)",
     ),
+    "fused_weighted_readout": (
+        "fused",
+        'the paper\'s greedy readout, the weighted sum (4) (`greedy_readout="weighted"`, FACL '
+        "preset)",
+    ),
     "goal_no_idle": ("goal", "`idle_reward=0` (the paper's still case)"),
     "goal_no_speed_scale": ("goal", "`speed_scaled_alignment=False`"),
     "goal_paper_s_p": ("goal", "`s_p=0.1` (the paper's, FACL preset)"),
