@@ -75,9 +75,9 @@ def test_greedy_readout_is_a_parameter_that_predict_follows_and_a_model_keeps(tm
         FACLParams(greedy_readout="vote")
 
 
-def test_the_fused_v1_preset_reads_by_consensus_and_every_other_preset_by_the_paper() -> None:
+def test_every_preset_reads_the_greedy_policy_as_the_paper() -> None:
     for env_id, readout in (
-        ("facl_nav/FusedNavigation-v1", "consensus"),
+        ("facl_nav/FusedNavigation-v1", "weighted"),
         ("facl_nav/FusedNavigation-v0", "weighted"),
         ("facl_nav/GoalSeeking-v1", "weighted"),
         ("facl_nav/ObstacleAvoidance-v1", "weighted"),

@@ -45,13 +45,14 @@ ways (:attr:`FACLParams.greedy_readout`):
 
 * ``"weighted"`` (the paper's): each firing rule elects its best-quality action and (4)
   sums them, weighted by phi.
-* ``"consensus"`` (a departure, the fused v1 preset's): the one candidate action ``u`` with
+* ``"consensus"`` (a departure, in no preset): the one candidate action ``u`` with
   the largest phi-weighted quality ``sum_i phi_i q_i(u)``, the greedy action of the fuzzy
   quality function (3) if every firing rule elected the same ``u``. When firing rules elect
   opposite turns of about equal weight, the weighted sum (4) cancels them into no turn at
   all, a stable point in front of an obstacle (benchmarks/RESULTS.md, "the greedy
-  readout"); the consensus takes the side the rules value most together. Training is
-  the paper's with either readout.
+  readout"); the consensus takes the side the rules value most together, but it switches
+  between opposite turns where the weighted sum steers smoothly. Measured, not adopted
+  (:data:`_V1_CHANGES`). Training is the paper's with either readout.
 
 Two implementations of one step give the same numbers: a plain-numpy reference
 (``fast=False``, readable) and a numba kernel (``fast=True``, the default). Both draw the
@@ -227,12 +228,13 @@ _V1_CHANGES: dict[str, dict[str, Any]] = {
     # 0.3 brings all 10 to 100 % (20,000 steps, 100 held-out episodes each).
     "goal_seeking": {"s_p": 0.3},
     "obstacle_avoidance": {},
-    # The consensus readout of the greedy policy (module docstring): the same learned rules
-    # reach 87.5 % against 83.5 % with the weighted sum (4), worst seed 80 % against 79 %,
-    # +2.5 points paired (10 seeds x 100 held-out maps, 300k steps). Not for the other two:
-    # on goal seeking one seed of ten falls to 0 %, on avoidance 4/10 seeds leave the
-    # tight corner against 9/10.
-    "fused": {"greedy_readout": "consensus"},
+    # The consensus readout (module docstring) was measured and is not in the preset: on
+    # 100 held-out random maps it lifts the fusion from 83.5 % to 87.5 % (10 seeds, +2.5
+    # points paired), but the paper's protocol falls from 100 % on every seed to 94.5 %
+    # median with two seeds at 0 % (it chatters between opposite turns where the weighted
+    # sum steers smoothly); on goal seeking one seed of ten falls to 0 %, on avoidance 4/10
+    # seeds leave the tight corner against 9/10 (benchmarks/RESULTS.md, "greedy readout").
+    "fused": {},
 }
 #: Parameters per (behaviour, task version). Goal seeking and fusion are the paper's
 #: (sections 4.1, 4.3); the paper gives none for avoidance, which keeps the goal-seeking
