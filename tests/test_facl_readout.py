@@ -83,3 +83,11 @@ def test_every_preset_reads_the_greedy_policy_as_the_paper() -> None:
         ("facl_nav/ObstacleAvoidance-v1", "weighted"),
     ):
         assert FACL(gym.make(env_id)).params.greedy_readout == readout, env_id
+
+
+def test_a_benchmark_run_identity_leaves_out_the_readout_at_the_papers_value() -> None:
+    """Runs recorded before the parameter existed keep their ids (their readout was (4))."""
+    from facl_nav.bench.agents import get_agent
+
+    params = get_agent("facl").describe("facl_nav/FusedNavigation-v1")["params"]
+    assert "greedy_readout" not in params and params["s_p"] == 0.9

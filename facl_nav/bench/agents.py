@@ -60,6 +60,12 @@ def _facl_learn(agent: Any, steps: int) -> None:
     agent.learn(total_timesteps=steps)
 
 
+#: FACL parameters added after runs were recorded, at the value that gives the behaviour
+#: the code had before them: left out of a run's identity at that value, so that the runs
+#: recorded before still stand for their runs (a changed value makes new runs).
+_FACL_LATER_DEFAULTS: dict[str, Any] = {"greedy_readout": "weighted"}
+
+
 def _facl_describe(env_id: str) -> dict[str, Any]:
     """FACL's preset parameters for the env's task (so a changed preset makes new runs)."""
     from dataclasses import asdict
@@ -70,7 +76,10 @@ def _facl_describe(env_id: str) -> dict[str, Any]:
     desc: dict[str, Any] = {"action_type": "continuous"}
     kwargs = ENV_SPECS.get(env_id, (None, None, {}))[2]
     if "task" in kwargs:
-        desc["params"] = asdict(preset(kwargs["task"], kwargs.get("version", 0)))
+        params = asdict(preset(kwargs["task"], kwargs.get("version", 0)))
+        desc["params"] = {
+            k: v for k, v in params.items() if _FACL_LATER_DEFAULTS.get(k, object()) != v
+        }
     return desc
 
 
