@@ -31,9 +31,11 @@ def local_ray() -> Any:
     names = ("SIGTERM", "SIGINT", "SIGHUP", "SIGQUIT")
     signals = [getattr(signal, name) for name in names if hasattr(signal, name)]
     handlers = {sig: signal.getsignal(sig) for sig in signals}
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    for sig, handler in handlers.items():
-        signal.signal(sig, handler)
+    try:  # "local": never a cluster another test (or a user's `ray start`) left running
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
     yield ray
     ray.shutdown()
     for sig, handler in handlers.items():

@@ -10,9 +10,10 @@ numbers it produces (all but wall times) do not depend on the backend.
 * ``local`` with W > 1 workers: a ``spawn`` process pool (no fork of a process that may
   hold torch's thread pools); progress comes back through a multiprocessing queue.
 * ``ray``: one Ray task per run (``num_cpus=1``, no retries). Without an address Ray
-  starts a local instance with ``workers`` CPUs; with one it joins that cluster. If Ray is
-  already initialised in this process (a test fixture, a notebook) it is used as it is.
-  Progress comes back through a ``ray.util.queue.Queue``.
+  starts a new local instance with ``workers`` CPUs (never a cluster left running on the
+  machine); with one it joins that cluster. If Ray is already initialised in this process
+  (a test fixture, a notebook) it is used as it is. Progress comes back through a
+  ``ray.util.queue.Queue``.
 
 A worker that dies (segfault, out of memory) is reported as a crashed run with the error
 the backend gave; the other runs go on. A pool worker whose parent dies (killed with
@@ -242,7 +243,10 @@ def run_ray(
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            # "local": a new instance, never a cluster that `ray start` left on this machine
+            ray.init(
+                address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False
+            )
         started_here = True
     try:
         progress_queue = Queue()
