@@ -15,7 +15,8 @@ it executed, so that a recording spread over several sessions says what ran wher
 
 ``record`` writes the time-to-competence tables of both versions at the top of
 ``benchmarks/RESULTS.md`` (between the ``converged`` markers) and the full reports next to
-the runs (``OUT/<version>/report.md``, plots in ``OUT/<version>/``).
+the runs (``OUT/<version>/report.md``, plots in ``OUT/<version>/``), rebuilt from the run
+records on disk, so that a recording still under way gives a partial report.
 
 Budgets (issue 8): PPO and FACL 1,000,000 env steps, DQN 300,000 (A2C and SAC are left
 out: the budget of the machine, about 4 hours of its 2 cores, goes to the agents the
@@ -89,6 +90,36 @@ def run(out: Path, versions: list[str]) -> int:
     return code
 
 
+def summarize_runs(out: Path, version: str) -> dict | None:
+    """Write ``OUT/<version>``'s summary.json, report.md and plots from the run records
+    on disk (finished or not: a partial sweep gives a partial summary); None if no run."""
+    from facl_nav.bench.benchmark import write_outputs
+    from facl_nav.bench.commands import resolve_per_agent
+    from facl_nav.bench.sweep import load_records, plan_runs
+    from facl_nav.cli import build_parser
+
+    command = COMMANDS[version].format(out=out)
+    args = build_parser().parse_args(shlex.split(command)[1:])
+    steps = resolve_per_agent(args.steps, args.agents, "--steps")
+    counts = resolve_per_agent(args.seeds, args.agents, "--seeds")
+    seeds = {a: list(range(args.seed_offset, args.seed_offset + n)) for a, n in counts.items()}
+    specs = plan_runs(
+        args.env, args.agents, seeds, steps, None, args.eval_episodes,
+        torch_threads=args.torch_threads, final_episodes=args.final_episodes,
+        eval_points=args.eval_points, eval_spacing=args.eval_spacing,
+    )  # fmt: skip
+    records, _ = load_records(out / version, specs)
+    if not records:
+        return None
+    config = {"envs": args.env, "agents": args.agents, "seeds": seeds, "steps": steps,
+              "eval_points": args.eval_points, "eval_spacing": args.eval_spacing,
+              "eval_episodes": args.eval_episodes, "final_episodes": args.final_episodes,
+              "workers": args.workers, "torch_threads": args.torch_threads}  # fmt: skip
+    extra = {"command": command.replace(str(out), "benchmarks/results/converged"),
+             "config": config}  # fmt: skip
+    return write_outputs(out / version, specs, records, extra=extra)
+
+
 def record(out: Path) -> None:
     """The competence tables of every recorded version at the top of RESULTS.md."""
     from facl_nav.bench.report import competence_markdown
@@ -101,10 +132,15 @@ def record(out: Path) -> None:
     )
     for version in COMMANDS:
         summary_path = out / version / "summary.json"
-        if not summary_path.exists():
+        if (out / version / "runs").exists():  # rebuilt from the runs, finished or not
+            summary = summarize_runs(out, version)
+        elif summary_path.exists():
+            summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        else:
+            summary = None
+        if summary is None:
             parts += ["", f"### {version}: not recorded yet"]
             continue
-        summary = json.loads(summary_path.read_text(encoding="utf-8"))
         runs = summary["runs"]
         parts += [
             "",
