@@ -54,6 +54,21 @@ COMMANDS: dict[str, str] = {
 }
 
 
+#: What RESULTS.md says of the method, above the tables.
+METHOD = """\
+Budgets: PPO and FACL 1,000,000 env steps, DQN 300,000 (A2C and SAC left out, for the
+machine's budget). 20 evaluations per run, log-spaced from budget/100 to the budget, of 20
+held-out episodes (seeds 100000-100019), the last of 50 (100000-100049): the same maps for
+every agent. Seeds: on v1, FACL and the rule 10, PPO and DQN 5; on v0, 5 and 3. The rule
+learns nothing and is evaluated once. One run per worker, two at a time on the 2 cores, one
+torch thread per run. Wall time is training time only, measured in the run's process
+(`time.perf_counter`, the evaluations subtracted); the machine was shared with other work
+during the recording, so wall times are upper bounds. Runs go seed by seed (seed 0 of
+every agent and env first), so a partial recording compares the agents on the same seeds.
+On avoidance "success" is an episode without a collision, which an untrained policy that
+turns on the spot already achieves: its time to competence is 0 for every agent."""
+
+
 def _recording_log(out: Path) -> list[dict]:
     path = out / "recording.json"
     return json.loads(path.read_text(encoding="utf-8")) if path.exists() else []
@@ -130,6 +145,7 @@ def record(out: Path) -> None:
         "in its docstring and below; full reports with curves against env steps and wall "
         "time: `benchmarks/results/converged/<version>/report.md`)."
     )
+    parts += ["", METHOD]
     for version in COMMANDS:
         summary_path = out / version / "summary.json"
         if (out / version / "runs").exists():  # rebuilt from the runs, finished or not
@@ -144,7 +160,8 @@ def record(out: Path) -> None:
         runs = summary["runs"]
         parts += [
             "",
-            f"### {version} ({runs['ok']} of {runs['total']} runs)",
+            f"### {version} ({runs['ok']} of {runs['total']} runs"
+            + ("; the recording is under way)" if runs["ok"] < runs["total"] else ")"),
             "",
             f"`{summary.get('command')}`",
             "",
