@@ -240,7 +240,7 @@ class _Episode:
 
 def run_episodes(
     envs: Sequence[gym.Env],
-    batch_policy: Policy,
+    policy: Policy,
     seeds: Sequence[int],
     goal_directed: bool,
     shortest_path_fn: ShortestPathFn | None = None,
@@ -248,7 +248,7 @@ def run_episodes(
 ) -> list[EpisodeResult]:
     """Run one episode per seed, ``envs[i]`` reset with ``seeds[i]``, all in lockstep.
 
-    ``batch_policy(obs_batch) -> actions`` gets the observations of the episodes still
+    ``policy(obs_batch) -> actions`` gets the observations of the episodes still
     running stacked on axis 0 and returns one action per row. With a deterministic policy
     the results equal those of running the episodes one by one; batching only saves the
     per-call overhead of the policy (large for a torch network).
@@ -258,7 +258,7 @@ def run_episodes(
     episodes = [_Episode(env, seed) for env, seed in zip(envs, seeds, strict=False)]
     running = list(episodes)
     while running:
-        actions = batch_policy(np.stack([np.asarray(e.obs) for e in running]))
+        actions = policy(np.stack([np.asarray(e.obs) for e in running]))
         for episode, action in zip(running, actions, strict=True):
             episode.step(action)
         running = [e for e in running if not e.done]
@@ -275,11 +275,11 @@ def run_episode(
 ) -> EpisodeResult:
     """Run one episode from ``env.reset(seed=seed)`` with ``policy(obs) -> action``."""
 
-    def batch_policy(batch: np.ndarray) -> list[Any]:
+    def one_by_one(batch: np.ndarray) -> list[Any]:
         return [policy(obs) for obs in batch]
 
     return run_episodes(
-        [env], batch_policy, [seed], goal_directed, shortest_path_fn, control_period_s
+        [env], one_by_one, [seed], goal_directed, shortest_path_fn, control_period_s
     )[0]
 
 
@@ -308,7 +308,7 @@ def summarize(episodes: Sequence[EpisodeResult], goal_directed: bool) -> dict[st
 
 def evaluate(
     envs: Sequence[gym.Env],
-    batch_policy: Policy,
+    policy: Policy,
     seeds: Sequence[int],
     goal_directed: bool,
     shortest_path_fn: ShortestPathFn | None = None,
@@ -316,7 +316,7 @@ def evaluate(
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """:func:`run_episodes`, then :func:`summarize`; returns (metrics, per-episode records)."""
     episodes = run_episodes(
-        envs, batch_policy, seeds, goal_directed, shortest_path_fn, control_period_s
+        envs, policy, seeds, goal_directed, shortest_path_fn, control_period_s
     )
     return summarize(episodes, goal_directed), [asdict(e) for e in episodes]
 
