@@ -212,6 +212,36 @@ def test_nothing_is_written_after_close(emulator: P2OSEmulator, guard: str) -> N
     assert link.stop_report.delivered
 
 
+def test_a_stop_landing_in_the_middle_of_a_write_leaves_a_connection_error(
+    emulator: P2OSEmulator,
+) -> None:
+    """A signal handler's stop runs on the main thread between two bytecodes, here inside
+    the port's write of a VEL the program was sending (pyserial's socket write, past its own
+    is-open check). The stop goes out whole; the interrupted VEL is not written after CLOSE,
+    and the program sees a P2OSConnectionError (a program that ignores the signal carries on
+    to it), not the TypeError pyserial raises on the socket closed under it (seen in CI)."""
+    link = driving_link(emulator)
+    port = link._ser
+    real_write = port.write
+    fired = {"stop": False}
+
+    def write_with_a_stop_landing(packet: bytes) -> int | None:
+        if not fired["stop"] and packet == encode_command(Command.VEL, 111):
+            fired["stop"] = True
+            link.close("signal")  # what the handler's stopper does, on this same thread
+            # pyserial's socket write goes on with select() on the socket it no longer has
+            raise TypeError("argument must be an int, or have a fileno() method.")
+        return real_write(packet)
+
+    port.write = write_with_a_stop_landing  # type: ignore[method-assign]
+    with pytest.raises(P2OSConnectionError, match="closed by a stop during this write"):
+        link.send(Command.VEL, 111)
+    assert fired["stop"]
+    assert_one_stop(emulator)
+    assert "VEL 111" not in packets_after_open(emulator)
+    assert link.stop_report.delivered
+
+
 def test_emulator_logs_exactly_the_bytes_the_link_wrote(emulator: P2OSEmulator) -> None:
     link = driving_link(emulator)
     link.close()

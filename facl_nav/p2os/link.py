@@ -590,7 +590,11 @@ class P2OSLink:
         """Write one packet; once a close has begun, only its stop sequence (``stopping``).
 
         A writer other than the stop waits for the lock in short slices, giving up when a
-        close begins: the stop never queues behind it, and nothing follows CLOSE.
+        close begins: the stop never queues behind it, and nothing follows CLOSE. A signal
+        handler's stop can also land on the main thread in the middle of this write (the
+        lock is re-entrant, so that the stop never waits); the port is then closed under
+        the write, which fails in the port's own way (pyserial raises TypeError or
+        AttributeError on a closed socket or fd) and is raised as P2OSConnectionError.
         """
         packet = encode_command(command, arg)
         if not stopping:
@@ -604,7 +608,14 @@ class P2OSLink:
                 raise P2OSConnectionError("link is not open")
             if self._stop_evt.is_set() and not stopping:
                 raise P2OSConnectionError(f"link to {self.port!r} is closing")
-            self._ser.write(packet)  # one call per packet: never interleaved
+            try:
+                self._ser.write(packet)  # one call per packet: never interleaved
+            except Exception as exc:
+                if stopping or not self._stop_evt.is_set():
+                    raise
+                raise P2OSConnectionError(
+                    f"link to {self.port!r} was closed by a stop during this write"
+                ) from exc
             self._last_write = time.monotonic()
             self.sent.append((self._last_write, packet))
         finally:
