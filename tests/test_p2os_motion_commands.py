@@ -577,3 +577,19 @@ def test_head_turns_on_the_setra_rates(firmware: str) -> None:
     assert all(b - a <= 5.0 + 0.5 for a, b in zip(rates, rates[1:]))
     assert all(r >= -math.degrees(BACK_TOL) for r in rates)
     assert d.pose[2] == pytest.approx(90.0, abs=HEAD_TOL) and d.model.velocity == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("firmware", FIRMWARES)
+def test_digout_sets_and_resets_the_selected_outputs(firmware: str) -> None:
+    """DIGOUT (30): the high byte selects outputs, the low byte sets or resets them (P2OS
+    manual); the SIP's DIGOUT byte reports them."""
+    drive = Drive(firmware)
+    drive.send(Command.DIGOUT, 0x0F0F)  # select 0-3, set them all
+    drive.run(0.1)
+    assert drive.last is not None and drive.last.io.digout == 0x0F
+    drive.send(Command.DIGOUT, 0x0302)  # select 0-1: reset 0, set 1; 2-3 untouched
+    drive.run(0.1)
+    assert drive.last.io.digout == 0x0E
+    drive.send(Command.DIGOUT, 0x0000)  # nothing selected: nothing changes
+    drive.run(0.1)
+    assert drive.last.io.digout == 0x0E

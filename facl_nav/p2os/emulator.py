@@ -451,6 +451,11 @@ class RobotModel:
             self._set_acceleration(cmd, value)
         elif cmd == Command.BUMPSTALL:
             pass  # accepted: a contact always sets the bumper and stall bits (docs/p2os.md)
+        elif cmd == Command.DIGOUT:
+            # P2OS manual: the high byte selects the outputs to change, the low byte sets
+            # (1) or resets (0) each selected one; the SIP and IO packets report them.
+            mask, bits = (value >> 8) & 0xFF, value & 0xFF
+            self.digout = (self.digout & ~mask & 0xFF) | (bits & mask)
         else:
             # As the firmware does with a command it does not run: ignored, no answer.
             log.debug("emulator: command %s is not emulated", command_name(cmd))

@@ -56,6 +56,7 @@ class Command(IntEnum):
     SETRA = 23
     SONAR = 28
     STOP = 29
+    DIGOUT = 30
     VEL2 = 32
     IOREQUEST = 40
     BUMPSTALL = 44
@@ -89,6 +90,7 @@ COMMAND_NAMES: dict[int, str] = {
     23: "SETRA",
     28: "SONAR",
     29: "STOP",
+    30: "DIGOUT",
     32: "VEL2",
     40: "IOREQUEST",
     44: "BUMPSTALL",
