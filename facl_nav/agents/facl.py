@@ -232,7 +232,7 @@ _V1_CHANGES: dict[str, dict[str, Any]] = {
     # 100 held-out random maps it lifts the fusion from 83.5 % to 87.5 % (10 seeds, +2.5
     # points paired), but the paper's protocol falls from 100 % on every seed to 94.5 %
     # median with two seeds at 0 % (it chatters between opposite turns where the weighted
-    # sum steers smoothly); on goal seeking one seed of ten falls to 0 %, on avoidance 4/10
+    # sum steers smoothly); on goal seeking four seeds of ten fall under 10 %, on avoidance 4/10
     # seeds leave the tight corner against 9/10 (benchmarks/RESULTS.md, "greedy readout").
     "fused": {},
 }
