@@ -315,9 +315,7 @@ def evaluate(
     control_period_s: float = CONTROL_PERIOD,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """:func:`run_episodes`, then :func:`summarize`; returns (metrics, per-episode records)."""
-    episodes = run_episodes(
-        envs, policy, seeds, goal_directed, shortest_path_fn, control_period_s
-    )
+    episodes = run_episodes(envs, policy, seeds, goal_directed, shortest_path_fn, control_period_s)
     return summarize(episodes, goal_directed), [asdict(e) for e in episodes]
 
 
