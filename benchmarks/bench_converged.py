@@ -109,15 +109,13 @@ def summarize_runs(out: Path, version: str) -> dict | None:
     """Write ``OUT/<version>``'s summary.json, report.md and plots from the run records
     on disk (finished or not: a partial sweep gives a partial summary); None if no run."""
     from facl_nav.bench.benchmark import write_outputs
-    from facl_nav.bench.commands import resolve_per_agent
+    from facl_nav.bench.commands import budgets_and_seeds
     from facl_nav.bench.sweep import load_records, plan_runs
     from facl_nav.cli import build_parser
 
     command = COMMANDS[version].format(out=out)
     args = build_parser().parse_args(shlex.split(command)[1:])
-    steps = resolve_per_agent(args.steps, args.agents, "--steps")
-    counts = resolve_per_agent(args.seeds, args.agents, "--seeds")
-    seeds = {a: list(range(args.seed_offset, args.seed_offset + n)) for a, n in counts.items()}
+    steps, seeds = budgets_and_seeds(args)
     specs = plan_runs(
         args.env, args.agents, seeds, steps, None, args.eval_episodes,
         torch_threads=args.torch_threads, final_episodes=args.final_episodes,

@@ -9,8 +9,8 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from facl_nav.p2os.codec import encode_command
-from facl_nav.p2os.protocol import Command
+from facl_nav.p2os.codec import Decoder, encode_command, parse_command
+from facl_nav.p2os.protocol import Command, command_name
 
 if TYPE_CHECKING:
     from facl_nav.p2os.emulator import P2OSEmulator
@@ -62,3 +62,19 @@ def run_record(spec: Any, evals: list[dict[str, Any]], agent_info: dict | None =
         "agent_info": agent_info or {},
         "hardware": {"processor": "test cpu", "cpu_count": 2},
     }
+
+
+def packets_after_open(emu: P2OSEmulator, connection: int = 1) -> list[str]:
+    """The commands the emulator received after OPEN, as ``"VEL 0"``, ``"CLOSE"``...; from
+    the raw bytes. The handshake's commands 0..2 and PULSE are left out."""
+    names, opened = [], False
+    for body in Decoder().feed(emu.received_bytes(connection)):
+        p = parse_command(body)
+        if not opened:
+            opened = p.command == Command.OPEN and names[-1:] == ["SYNC2"]
+            names.append("OPEN" if opened else f"SYNC{p.command}")
+            continue
+        if p.command != Command.PULSE:
+            arg = "" if p.arg is None else f" {p.arg}"
+            names.append(f"{command_name(p.command)}{arg}")
+    return names[names.index("OPEN") + 1 :]

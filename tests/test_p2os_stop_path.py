@@ -18,35 +18,19 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
-from helpers import STOP, wait_until
+from helpers import STOP, packets_after_open, wait_until
 
 import facl_nav  # noqa: F401 - registers the env ids
 from facl_nav.agents.facl import FACL
 from facl_nav.cli import main
 from facl_nav.p2os import interrupts
 from facl_nav.p2os import link as link_mod
-from facl_nav.p2os.codec import Decoder, encode_command, parse_command
+from facl_nav.p2os.codec import encode_command
 from facl_nav.p2os.emulator import Faults, P2OSEmulator
 from facl_nav.p2os.link import P2OSConnectionError, P2OSLink, StopReport
-from facl_nav.p2os.protocol import Command, command_name
+from facl_nav.p2os.protocol import Command
 
 pytestmark = pytest.mark.timeout(60)
-
-
-def packets_after_open(emu: P2OSEmulator, connection: int = 1) -> list[str]:
-    """The commands the emulator received after OPEN, as ``"VEL 0"``, ``"CLOSE"``...; from
-    the raw bytes. The handshake's commands 0..2 and PULSE are left out."""
-    names, opened = [], False
-    for body in Decoder().feed(emu.received_bytes(connection)):
-        p = parse_command(body)
-        if not opened:
-            opened = p.command == Command.OPEN and names[-1:] == ["SYNC2"]
-            names.append("OPEN" if opened else f"SYNC{p.command}")
-            continue
-        if p.command != Command.PULSE:
-            arg = "" if p.arg is None else f" {p.arg}"
-            names.append(f"{command_name(p.command)}{arg}")
-    return names[names.index("OPEN") + 1 :]
 
 
 def driving_link(emu: P2OSEmulator, **kwargs: object) -> P2OSLink:

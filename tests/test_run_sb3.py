@@ -17,7 +17,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from helpers import STOP
+from helpers import STOP, packets_after_open
 
 pytest.importorskip("stable_baselines3")
 
@@ -27,10 +27,8 @@ from facl_nav.agents.facl import FACL  # noqa: E402
 from facl_nav.cli import main  # noqa: E402
 from facl_nav.p2os import commands as p2os_commands  # noqa: E402
 from facl_nav.p2os import interrupts  # noqa: E402
-from facl_nav.p2os.codec import Decoder, parse_command  # noqa: E402
 from facl_nav.p2os.emulator import P2OSEmulator, RobotModel  # noqa: E402
 from facl_nav.p2os.env import task_config_of  # noqa: E402
-from facl_nav.p2os.protocol import Command, command_name  # noqa: E402
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -77,20 +75,6 @@ def wait_until(predicate: Callable[[], bool], timeout: float = 3.0) -> bool:
             return True
         time.sleep(0.005)
     return False
-
-
-def commands_after_open(emu: P2OSEmulator) -> list[str]:
-    """The commands the emulator received after OPEN (PULSE left out), from the raw bytes."""
-    names, opened = [], False
-    for body in Decoder().feed(emu.received_bytes(1)):
-        p = parse_command(body)
-        if not opened:
-            opened = p.command == Command.OPEN and names[-1:] == ["SYNC2"]
-            names.append("OPEN" if opened else f"SYNC{p.command}")
-            continue
-        if p.command != Command.PULSE:
-            names.append(command_name(p.command) + ("" if p.arg is None else f" {p.arg}"))
-    return names[names.index("OPEN") + 1 :]
 
 
 def without_member(src: Path, dst: Path, member: str = baselines.META_MEMBER) -> Path:
@@ -170,7 +154,7 @@ def test_run_drives_an_sb3_model_on_the_emulator_and_stops_it(
     }  # fmt: skip
     assert wait_until(lambda: not emulator.model.is_open)
     time.sleep(0.05)
-    sent = commands_after_open(emulator)
+    sent = packets_after_open(emulator)
     assert sent[-5:] == STOP, sent
     assert sent.count("CLOSE") == 1
     assert any(c.startswith(("VEL", "RVEL")) and not c.endswith(" 0") for c in sent), sent

@@ -99,9 +99,7 @@ def run_benchmark(
         "agents": list(agents),
         "seeds": seeds,
         "steps": dict(steps) if isinstance(steps, Mapping) else steps,
-        "eval_every": eval_every
-        if eval_every is not None
-        else {a: s.eval_every for s in specs for a in [s.agent]},
+        "eval_every": eval_every,  # None: --eval-points (the specs hold each agent's steps)
         "eval_points": eval_points,
         "eval_spacing": eval_spacing,
         "eval_episodes": eval_episodes,

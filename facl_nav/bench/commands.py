@@ -126,6 +126,17 @@ def resolve_per_agent(values: dict[str, int], agents: list[str], option: str) ->
     return {a: values.get(a, values.get(ANY_AGENT, 0)) for a in agents}
 
 
+def budgets_and_seeds(
+    args: argparse.Namespace,
+) -> tuple[dict[str, int], dict[str, list[int]]]:
+    """The parsed ``bench`` arguments' budget and training seeds of each agent; ValueError
+    as :func:`resolve_per_agent`."""
+    steps = resolve_per_agent(args.steps, args.agents, "--steps")
+    counts = resolve_per_agent(args.seeds, args.agents, "--seeds")
+    seeds = {a: list(range(args.seed_offset, args.seed_offset + n)) for a, n in counts.items()}
+    return steps, seeds
+
+
 def format_per_agent(values: dict[str, int]) -> str:
     """The inverse of :func:`per_agent_int` (the canonical command line)."""
     return ",".join(str(v) if k == ANY_AGENT else f"{k}={v}" for k, v in values.items())
@@ -402,14 +413,12 @@ def run_bench(args: argparse.Namespace) -> int:
     from facl_nav.bench.sweep import plan_runs
 
     try:
-        steps = resolve_per_agent(args.steps, args.agents, "--steps")
-        counts = resolve_per_agent(args.seeds, args.agents, "--seeds")
+        steps, seeds = budgets_and_seeds(args)
         if args.final_episodes is not None and args.final_episodes < args.eval_episodes:
             raise ValueError(
                 f"--final-episodes ({args.final_episodes}) must be at least --eval-episodes "
                 f"({args.eval_episodes})"
             )
-        seeds = {a: list(range(args.seed_offset, args.seed_offset + n)) for a, n in counts.items()}
         if args.eval_spacing != "linear" and args.eval_every is not None:
             raise ValueError("--eval-spacing log needs --eval-points (not --eval-every)")
         plan_runs(
