@@ -122,14 +122,42 @@ def episode_outcome(
     return "success" if truncated and is_success else "other"
 
 
-def batch_policy(agent: Any, deterministic: bool = True) -> Callable[[np.ndarray], Any]:
+class AgentPolicy:
     """``agent.predict`` (SB3's signature: FACL, SB3 models, the rule) as the batch policy
-    :func:`run_episodes` calls: observations stacked on axis 0 in, one action per row out."""
+    :func:`run_episodes` calls: observations stacked on axis 0 in, one action per row out.
 
-    def policy(batch: np.ndarray) -> Any:
-        return agent.predict(batch, deterministic=deterministic)[0]
+    It carries the agent's policy state (``predict``'s ``state`` and ``episode_start``:
+    FACL's committed readout holds a turn direction, an SB3 recurrent policy its memory)
+    from one step to the next: :func:`run_episodes` calls :meth:`begin` before the first
+    step, then passes the same rows, episode ``i`` in row ``i``, at every step.
+    """
 
-    return policy
+    def __init__(self, agent: Any, deterministic: bool = True) -> None:
+        self.agent = agent
+        self.deterministic = bool(deterministic)
+        self.state: Any = None
+        self._starts: np.ndarray | None = None
+
+    def begin(self, n_episodes: int) -> None:
+        """Start ``n_episodes`` new episodes: no state, every row at its first step."""
+        self.state = None
+        self._starts = np.ones(n_episodes, dtype=bool)
+
+    def __call__(self, batch: np.ndarray) -> Any:
+        starts = self._starts
+        if starts is None or len(starts) != len(batch):
+            starts = np.ones(len(batch), dtype=bool)  # no begin: every call a first step
+            self.state = None
+        actions, self.state = self.agent.predict(
+            batch, state=self.state, episode_start=starts, deterministic=self.deterministic
+        )
+        self._starts = np.zeros(len(batch), dtype=bool)
+        return actions
+
+
+def batch_policy(agent: Any, deterministic: bool = True) -> AgentPolicy:
+    """``agent`` as the batch policy of :func:`run_episodes` (:class:`AgentPolicy`)."""
+    return AgentPolicy(agent, deterministic)
 
 
 def _field(obj: Any, name: str) -> Any:
@@ -249,18 +277,28 @@ def run_episodes(
     """Run one episode per seed, ``envs[i]`` reset with ``seeds[i]``, all in lockstep.
 
     ``policy(obs_batch) -> actions`` gets the observations of the episodes still
-    running stacked on axis 0 and returns one action per row. With a deterministic policy
+    running stacked on axis 0 and returns one action per row. A policy with a state has a
+    method ``begin(n_episodes)`` (:class:`AgentPolicy`): it is called once, and every call
+    then gets all the episodes, episode ``i`` in row ``i`` (a finished one with its last
+    observation; its action is not executed). With a deterministic policy
     the results equal those of running the episodes one by one; batching only saves the
     per-call overhead of the policy (large for a torch network).
     """
     if len(envs) < len(seeds):
         raise ValueError(f"need one env per seed: {len(envs)} envs for {len(seeds)} seeds")
     episodes = [_Episode(env, seed) for env, seed in zip(envs, seeds, strict=False)]
+    begin = getattr(policy, "begin", None)
+    if begin is not None:
+        begin(len(episodes))
     running = list(episodes)
     while running:
-        actions = policy(np.stack([np.asarray(e.obs) for e in running]))
-        for episode, action in zip(running, actions, strict=True):
-            episode.step(action)
+        # A policy with a state (begin) sees every episode in its own row at every step;
+        # the actions of the finished ones are not executed.
+        rows = episodes if begin is not None else running
+        actions = policy(np.stack([np.asarray(e.obs) for e in rows]))
+        for episode, action in zip(rows, actions, strict=True):
+            if not episode.done:
+                episode.step(action)
         running = [e for e in running if not e.done]
     return [e.result(goal_directed, shortest_path_fn, control_period_s) for e in episodes]
 

@@ -77,6 +77,7 @@ import numpy as np
 from numba import njit
 
 from facl_nav.agents.callbacks import as_callback, single_vec_env, step_locals
+from facl_nav.agents.commitment import COMMIT_FRONT_M, committed_turn
 from facl_nav.agents.fis import GridFIS, fire_kernel, make_fis
 from facl_nav.agents.logger import configure, default_logger, writes_anything
 from facl_nav.registration import env_id_version
@@ -89,7 +90,7 @@ READABLE_FORMATS = (1, 2)
 #: Number of elections after which the directed-exploration term (24) is taken as 0.
 DIRECTED_HORIZON = 64
 #: How the greedy policy reads the rules (:attr:`FACLParams.greedy_readout`).
-GREEDY_READOUTS = ("weighted", "consensus")
+GREEDY_READOUTS = ("weighted", "consensus", "committed")
 #: Exploration vectors drawn per refill of the psi stream (about this many numbers).
 PSI_BLOCK_NUMBERS = 1 << 16
 
@@ -117,7 +118,9 @@ class FACLParams:
         directed: use the directed exploration (24)-(25).
         trace_floor: traces below this are set to 0.
         greedy_readout: how the greedy policy reads the rules (module docstring):
-            ``"weighted"``, the paper's (4), or ``"consensus"``.
+            ``"weighted"``, the paper's (4), ``"consensus"`` or ``"committed"``.
+        commit_front_m: the front distance (m, > 0) under which the ``"committed"``
+            readout holds its turn's direction (:mod:`facl_nav.agents.commitment`).
     """
 
     gamma: float = 0.9
@@ -149,6 +152,7 @@ class FACLParams:
     directed: bool = True
     trace_floor: float = 1e-12
     greedy_readout: str = "weighted"
+    commit_front_m: float = COMMIT_FRONT_M
 
     def __post_init__(self) -> None:
         if self.greedy_readout not in GREEDY_READOUTS:
@@ -160,6 +164,10 @@ class FACLParams:
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {value}")
+        if not (math.isfinite(self.commit_front_m) and self.commit_front_m > 0.0):
+            raise ValueError(
+                f"commit_front_m must be a finite number > 0 (m), got {self.commit_front_m}"
+            )
         for name in ("s_p", "theta", "dbd_kappa", "actor_lr", "trace_floor"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
@@ -616,6 +624,59 @@ def consensus_action(fis: GridFIS, q: np.ndarray, actions: np.ndarray, x: np.nda
     return int(np.argmax(phi @ q[rules]))
 
 
+@dataclass(frozen=True)
+class _Commitment:
+    """Where the committed readout reads the front and the goal's bearing in an
+    observation, and its two turn rates (deg/s): the smallest and largest candidate."""
+
+    front: tuple[int, int]
+    goal_angle: int | None
+    min_turn_deg_s: float
+    max_turn_deg_s: float
+
+    @classmethod
+    def of(cls, names: tuple[str, ...], rotations: tuple[float, ...]) -> _Commitment | None:
+        """The commitment of a task with these observations and rotations; None without
+        front sonar groups (goal seeking), where the readout is the weighted sum."""
+        from facl_nav.envs.tasks import FRONT_GROUP_NAMES, GOAL_OBSERVATION_NAMES
+
+        if not all(n in names for n in FRONT_GROUP_NAMES):
+            return None
+        turns = [abs(r) for r in rotations if r != 0.0]
+        angle = GOAL_OBSERVATION_NAMES[0]
+        return cls(
+            front=(names.index(FRONT_GROUP_NAMES[0]), names.index(FRONT_GROUP_NAMES[1])),
+            goal_angle=names.index(angle) if angle in names else None,
+            min_turn_deg_s=min(turns),
+            max_turn_deg_s=max(turns),
+        )
+
+    @staticmethod
+    def start(state: Any, episode_start: Any, n: int) -> np.ndarray:
+        """The held directions of ``n`` rows: ``state`` (None: all 0), then 0 where
+        ``episode_start`` is True; a ValueError for a state of another shape."""
+        if state is None:
+            return np.zeros(n)
+        held = np.array(state, dtype=np.float64).reshape(-1)
+        if held.shape != (n,) or not np.all(np.isin(held, (-1.0, 0.0, 1.0))):
+            raise ValueError(
+                f"the committed readout's state must be the array predict returned, one"
+                f" direction (-1, 0 or 1) per observation row ({n}), got {state!r}"
+            )
+        if episode_start is not None:
+            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
+            held[starts] = 0.0
+        return held
+
+    def turn(self, row: np.ndarray, rot: float, held: float, commit_front_m: float):
+        """:func:`~facl_nav.agents.commitment.committed_turn` on one observation row."""
+        front = min(float(row[self.front[0]]), float(row[self.front[1]]))
+        angle = None if self.goal_angle is None else float(row[self.goal_angle])
+        return committed_turn(
+            rot, front, angle, held, commit_front_m, self.min_turn_deg_s, self.max_turn_deg_s
+        )
+
+
 # --- the agent ------------------------------------------------------------------------------
 
 
@@ -754,6 +815,7 @@ class FACL:
         self.action_dim = 1 if self.translations is None else 2
         self._rot_max = max(self.rotations)
         self._trans_max = None if self.translations is None else max(self.translations)
+        self._commitment = _Commitment.of(self.observation_names, self.rotations)
         self.seed = seed
         self.fast = bool(fast)
         self.rng = np.random.default_rng(seed)
@@ -1121,7 +1183,14 @@ class FACL:
         election adds the exploration terms (21)-(24) (counts are read, not changed), drawn
         from :attr:`predict_rng`, not from the training stream. Returns
         ``(action, state)`` with action ``(act_dim,)`` or ``(n, act_dim)`` float32 and
-        ``state`` passed through (FACL has no recurrent state). Nothing is learned.
+        ``state``. Nothing is learned.
+
+        ``state`` and ``episode_start`` are SB3's: the ``"committed"`` greedy readout keeps
+        one number per row, the turn direction it holds (:mod:`facl_nav.agents.commitment`);
+        pass the returned ``state`` back with the next observations of the same episodes,
+        and ``episode_start`` (one bool per row) True at an episode's first step (None at
+        the first call is the start of every row). Any other readout, a task without front
+        sonars, or ``deterministic=False`` passes ``state`` through unchanged.
         """
         batch, single = observation_batch(observation, len(self.observation_names))
         f, a = self.fis, self.arrays
@@ -1131,6 +1200,10 @@ class FACL:
         out = np.zeros(2)
         actions = np.empty((len(batch), self.action_dim), dtype=np.float32)
         consensus = deterministic and self.params.greedy_readout == "consensus"
+        commit = self._commitment if self.params.greedy_readout == "committed" else None
+        committed = deterministic and commit is not None
+        if committed:
+            state = commit.start(state, episode_start, len(batch))
         for k, row in enumerate(batch):
             x = row[self.obs_index]
             if consensus:
@@ -1147,6 +1220,8 @@ class FACL:
                 x, f.peaks_flat, f.offsets, f.strides, a.q, a.counts, rules, phi, elected,
                 out, psi, self.params.s_p, self._rho_tab, self.actions, bool(deterministic),
             )  # fmt: skip
+            if committed:
+                out[0], state[k] = commit.turn(row, out[0], state[k], self.params.commit_front_m)
             actions[k] = self._to_action(out)
         return (actions[0] if single else actions), state
 

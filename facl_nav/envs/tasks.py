@@ -61,6 +61,14 @@ GOAL_ROTATIONS_DEG_S = (-20.0, -10.0, -5.0, 0.0, 5.0, 10.0, 20.0)
 GOAL_TRANSLATIONS_MM_S = (0.0, 150.0, 350.0)
 #: Avoidance and fusion rotations (deg/s); the translation follows :func:`frontal_speed`.
 AVOID_ROTATIONS_DEG_S = (-20.0, -10.0, 0.0, 10.0, 20.0)
+#: Names of the four sonar-group observations (m), right to left: the right side, the
+#: front right, the front left, the left side (``d`` droite, ``g`` gauche: section 3).
+SONAR_GROUP_NAMES = ("min_d90_d50", "min_d30_d10", "min_g10_g30", "min_g90_g50")
+#: The two front groups of :data:`SONAR_GROUP_NAMES`, whose nearer reading is the frontal
+#: distance of :func:`frontal_speed`.
+FRONT_GROUP_NAMES = SONAR_GROUP_NAMES[1:3]
+#: Names of the goal observations: the goal's bearing (rad, + left) and distance (m).
+GOAL_OBSERVATION_NAMES = ("theta_rb", "rho_b")
 #: Top translation (mm/s) of every behaviour.
 MAX_TRANSLATION_MM_S = 350.0
 #: Frontal distance (m) at which the translation law gives 0 and at which it reaches the top.
@@ -290,9 +298,9 @@ class Task:
         """Names of the observation entries, in order."""
         names: tuple[str, ...] = ()
         if self.uses_sonar:
-            names += ("min_d90_d50", "min_d30_d10", "min_g10_g30", "min_g90_g50")
+            names += SONAR_GROUP_NAMES
         if self.uses_goal:
-            names += ("theta_rb", "rho_b")
+            names += GOAL_OBSERVATION_NAMES
         if self.include_raw_sonar:
             names += tuple(f"sonar{i}" for i in range(NUM_SONARS))
         return names

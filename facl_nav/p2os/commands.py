@@ -442,10 +442,15 @@ class _Policy:
     rescale_obs: bool = False  # an SB3 model trained on rescaled observations
     rescale: Any = None  # then the map of the env's observations (_check_spaces sets it)
 
-    def predict(self, obs: Any, deterministic: bool = True) -> tuple[Any, Any]:
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[Any, Any]:
+        """The model's action and policy state (SB3's ``predict``)."""
         if self.rescale is not None:
             obs = self.rescale(obs)
-        return self.model.predict(obs, deterministic=deterministic)
+        return self.model.predict(
+            obs, state=state, episode_start=episode_start, deterministic=deterministic
+        )
 
 
 def _old_sb3_message(path: Path) -> str:
@@ -611,8 +616,14 @@ def _episode(env: Any, model: Any, episode: int, args: argparse.Namespace) -> di
     obs, info = env.reset()
     total, steps = 0.0, 0
     terminated = truncated = False
+    state = None  # the policy's state (FACL's committed readout: the turn it holds)
     while not (terminated or truncated):
-        action, _ = model.predict(obs, deterministic=not args.stochastic)
+        action, state = model.predict(
+            obs,
+            state=state,
+            episode_start=[steps == 0],
+            deterministic=not args.stochastic,
+        )
         obs, reward, terminated, truncated, info = env.step(action)
         total += float(reward)
         steps += 1
