@@ -54,14 +54,16 @@ def test_facl_predict_holds_the_turn_across_calls_and_forgets_it_at_an_episode_s
     agent = FACL(gym.make(FUSED), seed=0, greedy_readout="committed")
     agent.arrays.q[:] = 0.0
     agent.arrays.q[:, 0] = 1.0  # every rule elects -20 deg/s (the first candidate): right
-    weighted = FACL(gym.make(FUSED), seed=0)
+    weighted = FACL(gym.make(FUSED), seed=0, greedy_readout="weighted")
     weighted.arrays.q[:] = agent.arrays.q
     obs = np.stack([_boxed_obs(0.3, 0.3), _boxed_obs(1.5, 0.3)])
     action, state = agent.predict(obs, deterministic=True)
     np.testing.assert_array_equal(state, [-1.0, 0.0])  # closed: held right; open: none
     np.testing.assert_allclose(action, weighted.predict(obs, deterministic=True)[0])
     agent.arrays.q[:, 0], agent.arrays.q[:, -1] = 0.0, 1.0  # now every rule elects +20: left
-    action, state = agent.predict(obs, state=state, episode_start=[False, False], deterministic=True)
+    action, state = agent.predict(
+        obs, state=state, episode_start=[False, False], deterministic=True
+    )
     np.testing.assert_allclose(action[:, 0], [-1.0, 1.0])  # row 0 still turns right
     np.testing.assert_array_equal(state, [-1.0, 0.0])
     action, state = agent.predict(obs, state=state, episode_start=[True, False], deterministic=True)
@@ -72,14 +74,15 @@ def test_facl_predict_holds_the_turn_across_calls_and_forgets_it_at_an_episode_s
     assert weighted.predict(obs, state="kept", deterministic=True)[1] == "kept"
     with pytest.raises(ValueError, match="one direction .* per observation row"):
         agent.predict(obs, state=np.zeros(3), deterministic=True)
-    with pytest.raises(ValueError, match="one direction"):
-        agent.predict(obs, state=np.array([0.5, 0.0]), deterministic=True)
+    for bad in (np.array([0.5, 0.0]), "kept", [None, 1]):
+        with pytest.raises(ValueError, match="one direction"):
+            agent.predict(obs, state=bad, deterministic=True)
 
 
 def test_without_front_sonars_the_committed_readout_is_the_weighted_sum() -> None:
     env_id = "facl_nav/GoalSeeking-v1"
     agent = FACL(gym.make(env_id), seed=2, greedy_readout="committed").learn(500)
-    weighted = FACL(gym.make(env_id), seed=2).learn(500)
+    weighted = FACL(gym.make(env_id), seed=2, greedy_readout="weighted").learn(500)
     obs = np.stack([gym.make(env_id).reset(seed=k)[0] for k in range(5)])
     a, state = agent.predict(obs, deterministic=True)
     np.testing.assert_array_equal(a, weighted.predict(obs, deterministic=True)[0])

@@ -40,7 +40,7 @@ numbers (also written next to the code that implements each of them):
 The executed action is the one whose qualities are updated: the elected indices that make
 the global action are the ones added to the actor trace.
 
-The greedy policy (``predict(deterministic=True)``) reads the learned table in one of two
+The greedy policy (``predict(deterministic=True)``) reads the learned table in one of three
 ways (:attr:`FACLParams.greedy_readout`):
 
 * ``"weighted"`` (the paper's): each firing rule elects its best-quality action and (4)
@@ -52,7 +52,16 @@ ways (:attr:`FACLParams.greedy_readout`):
   all, a stable point in front of an obstacle (benchmarks/RESULTS.md, "the greedy
   readout"); the consensus takes the side the rules value most together, but it switches
   between opposite turns where the weighted sum steers smoothly. Measured, not adopted
-  (:data:`_V1_CHANGES`). Training is the paper's with either readout.
+  (:data:`_V1_CHANGES`).
+* ``"committed"`` (a departure): the weighted sum (4), with a hysteresis on the turn's
+  direction while the front is closed (:mod:`facl_nav.agents.commitment`): under
+  :attr:`FACLParams.commit_front_m` the robot keeps turning, at the largest candidate
+  rate, the way it started to turn when the front closed in, so that opposite turns can
+  no longer cancel into a hold; with the front open the command is (4) itself. It is the
+  one readout with a policy state (one direction per episode, SB3's ``predict(state,
+  episode_start)``).
+
+Training is the paper's with every readout.
 
 Two implementations of one step give the same numbers: a plain-numpy reference
 (``fast=False``, readable) and a numba kernel (``fast=True``, the default). Both draw the
@@ -235,14 +244,16 @@ _V1_CHANGES: dict[str, dict[str, Any]] = {
     # s_p 0.1 -> 0.3: on the v1 reward the paper's s_p leaves the worst of 10 seeds at 93 %,
     # 0.3 brings all 10 to 100 % (20,000 steps, 100 held-out episodes each).
     "goal_seeking": {"s_p": 0.3},
+    # The committed readout on avoidance: the tight corner and the U left by 4 of 4 seeds,
+    # as with (4), but 2 % of episodes end in a collision against 0.75 % (seeds 0-3).
     "obstacle_avoidance": {},
-    # The consensus readout (module docstring) was measured and is not in the preset: on
-    # 100 held-out random maps it lifts the fusion from 83.5 % to 87.5 % (10 seeds, +2.5
-    # points paired), but the paper's protocol falls from 100 % on every seed to 94.5 %
-    # median with two seeds at 0 % (it chatters between opposite turns where the weighted
-    # sum steers smoothly); on goal seeking four seeds of ten fall under 10 %, on avoidance 4/10
-    # seeds leave the tight corner against 9/10 (benchmarks/RESULTS.md, "greedy readout").
-    "fused": {},
+    # The committed readout (module docstring): the weighted sum (4) held the robot still
+    # in front of obstacles on 13 of seed 0's 21 failures. With the turn held while the
+    # front is closed, 100 held-out maps: 90, 96, 98, 94 % on seeds 0-3 against 79, 89, 90,
+    # 79 %; the paper's protocol stays at 100 % (benchmarks/RESULTS.md, "greedy readout").
+    # The consensus readout lifts the maps less (87.5 %, 10 seeds) and breaks the protocol
+    # (two seeds at 0 %: it chatters between opposite turns): in no preset.
+    "fused": {"greedy_readout": "committed"},
 }
 #: Parameters per (behaviour, task version). Goal seeking and fusion are the paper's
 #: (sections 4.1, 4.3); the paper gives none for avoidance, which keeps the goal-seeking
@@ -657,7 +668,10 @@ class _Commitment:
         ``episode_start`` is True; a ValueError for a state of another shape."""
         if state is None:
             return np.zeros(n)
-        held = np.array(state, dtype=np.float64).reshape(-1)
+        try:
+            held = np.array(state, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            held = np.full(n + 1, np.nan)  # not numbers: refused below
         if held.shape != (n,) or not np.all(np.isin(held, (-1.0, 0.0, 1.0))):
             raise ValueError(
                 f"the committed readout's state must be the array predict returned, one"

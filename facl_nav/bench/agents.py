@@ -24,6 +24,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from facl_nav.agents.commitment import COMMIT_FRONT_M
+
 EnvFactory = Callable[[], gym.Env]
 
 
@@ -63,7 +65,10 @@ def _facl_learn(agent: Any, steps: int) -> None:
 #: FACL parameters added after runs were recorded, at the value that gives the behaviour
 #: the code had before them: left out of a run's identity at that value, so that the runs
 #: recorded before still stand for their runs (a changed value makes new runs).
-_FACL_LATER_DEFAULTS: dict[str, Any] = {"greedy_readout": "weighted"}
+_FACL_LATER_DEFAULTS: dict[str, Any] = {
+    "greedy_readout": "weighted",
+    "commit_front_m": COMMIT_FRONT_M,
+}
 
 
 def _facl_describe(env_id: str) -> dict[str, Any]:
