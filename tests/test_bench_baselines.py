@@ -57,7 +57,9 @@ def test_the_project_table_is_not_the_default_on_v1() -> None:
     # The entries that differ from the zoo base: a v1 id must not silently get the base.
     assert baselines.hyperparameters("ppo", "facl_nav/GoalSeeking-v1")["gamma"] == 0.99
     assert baselines.hyperparameters("ppo", "facl_nav/ObstacleAvoidance-v1")["ent_coef"] == 0.01
-    assert baselines.hyperparameters("dqn", "facl_nav/FusedNavigation-v1")["gamma"] == 0.99
+    for algo in ("ppo", "dqn"):  # FACL's discount, under which arriving is the optimum
+        assert baselines.hyperparameters(algo, "facl_nav/FusedNavigation-v1")["gamma"] == 0.9
+        assert baselines.hyperparameters(algo, "facl_nav/FusedNavigation-v0")["gamma"] == 0.9
     assert baselines.action_type("ppo", "facl_nav/FusedNavigation-v1") == "continuous"
 
 
@@ -87,7 +89,7 @@ def test_make_baseline_on_a_v1_id_and_on_an_env_uses_the_behaviour() -> None:
     env = gym.make("facl_nav/FusedNavigation-v1", action_type="continuous")
     model = baselines.make_baseline("ppo", env, seed=0)
     assert baselines.baseline_info(model)["task"] == "fused"
-    assert baselines.baseline_info(model)["hyperparameters"]["gamma"] == 0.99
+    assert baselines.baseline_info(model)["hyperparameters"]["gamma"] == baselines.FUSION_GAMMA
 
 
 def test_linear_schedule_is_recorded_by_name() -> None:

@@ -169,18 +169,27 @@ def _linear(start: float) -> Callable[[float], float]:
 #
 # PPO: zoo CartPole-v1 ("Tuned"): n_envs 8, n_steps 32, batch 256, gae_lambda 0.8,
 #   gamma 0.98, n_epochs 20, ent_coef 0, lr lin_1e-3, clip lin_0.2. We keep it, with
-#   gamma 0.99 on the goal-directed tasks (episodes reach 600-1000 steps of 0.1 s and the
-#   goal is tens of steps away), and ent_coef 0.01 on avoidance (a 5-action task where an
-#   early deterministic "turn forever" policy collects a positive reward).
+#   gamma 0.99 on goal seeking (episodes reach 600-1000 steps of 0.1 s and the goal is tens
+#   of steps away), gamma 0.9 on the fusion (FACL's, the paper's; see FUSION_GAMMA), and
+#   ent_coef 0.01 on avoidance (a 5-action task where an early deterministic "turn
+#   forever" policy collects a positive reward).
 # DQN: zoo MountainCar-v0 ("Tuned"): lr 4e-3, batch 128, buffer 10k, learning_starts 1000,
 #   gamma 0.98, target_update_interval 600, train_freq 16, gradient_steps 8,
 #   exploration_fraction 0.2, final eps 0.07, net [256, 256]. SB3's own DQN defaults
 #   (learning_starts 100 in 2.x but buffer 1e6, train_freq 4, target every 10k steps,
 #   exploration over 10 % of the run) barely move on budgets of a few 10k steps.
-#   gamma 0.99 on the goal-directed tasks, as for PPO.
+#   gamma 0.99 on goal seeking and 0.9 on the fusion, as for PPO.
 # A2C: zoo CartPole-v1: n_envs 8, ent_coef 0 (the rest are SB3 defaults).
 # SAC: zoo Pendulum-v1: lr 1e-3 (the rest are SB3 defaults), with learning_starts lowered
 #   to 1000 to fit small budgets.
+#: The discount of PPO and DQN on the fusion: FACL's (the paper's, section 4.3). The fused
+#: v1 reward pays up to 0.7 a step for turning towards the goal with the avoidance term
+#: silent, and 10 once on arriving: circling the goal forever is worth 0.7 / (1 - gamma),
+#: 70 at gamma 0.99, against about 10 for arriving, so at 0.99 the reward's optimum is not
+#: to arrive. Measured on FusedNavigation-v1, seed 0 (benchmarks/screens/sb3_gamma_screen.py):
+#: PPO 0.84 held-out success at 300k steps with 0.9 against 0.10 with 0.99; DQN 0.82 at
+#: 100k against 0.25 (benchmarks/RESULTS.md, "The discount of the SB3 agents").
+FUSION_GAMMA = 0.9
 _PPO_BASE: dict[str, Any] = {
     "n_envs": 8,
     "n_steps": 32,
@@ -221,12 +230,12 @@ HYPERPARAMS: dict[str, dict[str, dict[str, Any]]] = {
     "ppo": {
         GOAL_SEEKING: {**_PPO_BASE, "gamma": 0.99},
         OBSTACLE_AVOIDANCE: {**_PPO_BASE, "ent_coef": 0.01},
-        FUSION: {**_PPO_BASE, "gamma": 0.99},
+        FUSION: {**_PPO_BASE, "gamma": FUSION_GAMMA},
     },
     "dqn": {
         GOAL_SEEKING: {**_DQN_BASE, "gamma": 0.99},
         OBSTACLE_AVOIDANCE: dict(_DQN_BASE),
-        FUSION: {**_DQN_BASE, "gamma": 0.99},
+        FUSION: {**_DQN_BASE, "gamma": FUSION_GAMMA},
     },
     "a2c": {task: dict(_A2C_BASE) for task in TASKS},
     "sac": {task: dict(_SAC_BASE) for task in TASKS},
