@@ -24,12 +24,8 @@ import time
 import gymnasium as gym
 
 import facl_nav  # noqa: F401  (registers the ids)
-from facl_nav.agents.baselines import (
-    action_type,
-    hyperparameters,
-    make_baseline,
-    wrap_observation,
-)
+from facl_nav.agents.baselines import action_type, make_baseline
+from facl_nav.bench.agents import get_agent
 from facl_nav.evaluation import batch_policy, eval_seeds, run_episodes, summarize
 
 ENV_ID = "facl_nav/FusedNavigation-v1"
@@ -49,9 +45,8 @@ def main() -> None:
     start = time.perf_counter()
     for _ in range(args.chunks):
         model.learn(args.steps // args.chunks, reset_num_timesteps=False)
-        envs = [gym.make(ENV_ID, action_type=kind) for _ in range(args.episodes)]
-        if hyperparameters(args.algo, ENV_ID).get("rescale_obs", False):  # as it trained
-            envs = [wrap_observation(env) for env in envs]
+        wrap = get_agent(args.algo).wrap_eval_env  # the observations as it trained on them
+        envs = [wrap(gym.make(ENV_ID, action_type=kind), ENV_ID) for _ in range(args.episodes)]
         episodes = run_episodes(envs, batch_policy(model), eval_seeds(args.episodes), True)
         metrics = summarize(episodes, True)
         print(json.dumps({

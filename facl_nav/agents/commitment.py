@@ -16,11 +16,21 @@ of one number per episode (``direction``: -1 right, +1 left, 0 none):
 
 With the fusion's frontal law (0 mm/s at 0.25 m, 350 mm/s from 1 m) the default 0.4 m is
 where the law slows the robot to 70 mm/s, and the near peak of the fused front sets.
+
+:func:`committed_turn` is one step of it; :class:`Commitment` applies it to the observation
+rows of a task (where its front groups and goal bearing are) and keeps the per-row state
+SB3's ``predict(state, episode_start)`` carries.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from facl_nav.envs.tasks import FRONT_GROUP_NAMES, GOAL_OBSERVATION_NAMES
 
 #: The front distance (m) under which the committed readout holds its turn's direction.
 COMMIT_FRONT_M = 0.4
@@ -57,3 +67,59 @@ def committed_turn(
         else:
             direction = -1.0 if goal_angle_rad is not None and goal_angle_rad < 0.0 else 1.0
     return direction * max_turn_deg_s, direction
+
+
+@dataclass(frozen=True)
+class Commitment:
+    """Where the committed readout reads the front and the goal's bearing in an
+    observation, and its two turn rates (deg/s): the smallest and largest candidate."""
+
+    front: tuple[int, int]
+    goal_angle: int | None
+    min_turn_deg_s: float
+    max_turn_deg_s: float
+
+    @classmethod
+    def of(cls, names: tuple[str, ...], rotations: tuple[float, ...]) -> Commitment | None:
+        """The commitment of a task with these observations and rotations; None without
+        front sonar groups (goal seeking), where the readout is the weighted sum."""
+        if not all(n in names for n in FRONT_GROUP_NAMES):
+            return None
+        turns = [abs(r) for r in rotations if r != 0.0]
+        angle = GOAL_OBSERVATION_NAMES[0]
+        return cls(
+            front=(names.index(FRONT_GROUP_NAMES[0]), names.index(FRONT_GROUP_NAMES[1])),
+            goal_angle=names.index(angle) if angle in names else None,
+            min_turn_deg_s=min(turns),
+            max_turn_deg_s=max(turns),
+        )
+
+    @staticmethod
+    def start(state: Any, episode_start: Any, n: int) -> np.ndarray:
+        """The held directions of ``n`` rows: ``state`` (None: all 0), then 0 where
+        ``episode_start`` is True; a ValueError for a state of another shape."""
+        if state is None:
+            return np.zeros(n)
+        try:
+            held = np.array(state, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            held = np.full(n + 1, np.nan)  # not numbers: refused below
+        if held.shape != (n,) or not np.all(np.isin(held, (-1.0, 0.0, 1.0))):
+            raise ValueError(
+                f"the committed readout's state must be the array predict returned, one"
+                f" direction (-1, 0 or 1) per observation row ({n}), got {state!r}"
+            )
+        if episode_start is not None:
+            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
+            held[starts] = 0.0
+        return held
+
+    def turn(
+        self, row: np.ndarray, rot: float, held: float, commit_front_m: float
+    ) -> tuple[float, float]:
+        """:func:`committed_turn` on one observation row."""
+        front = min(float(row[self.front[0]]), float(row[self.front[1]]))
+        angle = None if self.goal_angle is None else float(row[self.goal_angle])
+        return committed_turn(
+            rot, front, angle, held, commit_front_m, self.min_turn_deg_s, self.max_turn_deg_s
+        )

@@ -86,7 +86,7 @@ import numpy as np
 from numba import njit
 
 from facl_nav.agents.callbacks import as_callback, single_vec_env, step_locals
-from facl_nav.agents.commitment import COMMIT_FRONT_M, committed_turn
+from facl_nav.agents.commitment import COMMIT_FRONT_M, Commitment
 from facl_nav.agents.fis import GridFIS, fire_kernel, make_fis
 from facl_nav.agents.logger import configure, default_logger, writes_anything
 from facl_nav.registration import env_id_version
@@ -635,62 +635,6 @@ def consensus_action(fis: GridFIS, q: np.ndarray, actions: np.ndarray, x: np.nda
     return int(np.argmax(phi @ q[rules]))
 
 
-@dataclass(frozen=True)
-class _Commitment:
-    """Where the committed readout reads the front and the goal's bearing in an
-    observation, and its two turn rates (deg/s): the smallest and largest candidate."""
-
-    front: tuple[int, int]
-    goal_angle: int | None
-    min_turn_deg_s: float
-    max_turn_deg_s: float
-
-    @classmethod
-    def of(cls, names: tuple[str, ...], rotations: tuple[float, ...]) -> _Commitment | None:
-        """The commitment of a task with these observations and rotations; None without
-        front sonar groups (goal seeking), where the readout is the weighted sum."""
-        from facl_nav.envs.tasks import FRONT_GROUP_NAMES, GOAL_OBSERVATION_NAMES
-
-        if not all(n in names for n in FRONT_GROUP_NAMES):
-            return None
-        turns = [abs(r) for r in rotations if r != 0.0]
-        angle = GOAL_OBSERVATION_NAMES[0]
-        return cls(
-            front=(names.index(FRONT_GROUP_NAMES[0]), names.index(FRONT_GROUP_NAMES[1])),
-            goal_angle=names.index(angle) if angle in names else None,
-            min_turn_deg_s=min(turns),
-            max_turn_deg_s=max(turns),
-        )
-
-    @staticmethod
-    def start(state: Any, episode_start: Any, n: int) -> np.ndarray:
-        """The held directions of ``n`` rows: ``state`` (None: all 0), then 0 where
-        ``episode_start`` is True; a ValueError for a state of another shape."""
-        if state is None:
-            return np.zeros(n)
-        try:
-            held = np.array(state, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            held = np.full(n + 1, np.nan)  # not numbers: refused below
-        if held.shape != (n,) or not np.all(np.isin(held, (-1.0, 0.0, 1.0))):
-            raise ValueError(
-                f"the committed readout's state must be the array predict returned, one"
-                f" direction (-1, 0 or 1) per observation row ({n}), got {state!r}"
-            )
-        if episode_start is not None:
-            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
-            held[starts] = 0.0
-        return held
-
-    def turn(self, row: np.ndarray, rot: float, held: float, commit_front_m: float):
-        """:func:`~facl_nav.agents.commitment.committed_turn` on one observation row."""
-        front = min(float(row[self.front[0]]), float(row[self.front[1]]))
-        angle = None if self.goal_angle is None else float(row[self.goal_angle])
-        return committed_turn(
-            rot, front, angle, held, commit_front_m, self.min_turn_deg_s, self.max_turn_deg_s
-        )
-
-
 # --- the agent ------------------------------------------------------------------------------
 
 
@@ -829,7 +773,7 @@ class FACL:
         self.action_dim = 1 if self.translations is None else 2
         self._rot_max = max(self.rotations)
         self._trans_max = None if self.translations is None else max(self.translations)
-        self._commitment = _Commitment.of(self.observation_names, self.rotations)
+        self._commitment = Commitment.of(self.observation_names, self.rotations)
         self.seed = seed
         self.fast = bool(fast)
         self.rng = np.random.default_rng(seed)

@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.agents.facl import observation_batch
-from facl_nav.envs.tasks import MAX_TRANSLATION_MM_S, Task
+from facl_nav.envs.tasks import GOAL_OBSERVATION_NAMES, MAX_TRANSLATION_MM_S, Task
 
 #: Front and side distances (m) under which the rule avoids. docs/design.md's reference rule
 #: has 0.8 m in front; 0.6 m is better (fusion, 100 random maps of seeds 200000-200099,
@@ -74,7 +74,9 @@ class ReactiveRule:
         names = task.observation_names
         # The task puts its 4 sonar groups first (Task.observation_names).
         self._groups = (0, 1, 2, 3) if task.uses_sonar else None
-        self._goal = (names.index("theta_rb"), names.index("rho_b")) if task.uses_goal else None
+        self._goal = (
+            tuple(names.index(n) for n in GOAL_OBSERVATION_NAMES) if task.uses_goal else None
+        )
 
     def command(self, obs: np.ndarray) -> tuple[float, float]:
         """(rotation deg/s, translation mm/s) for one observation; the translation is only
