@@ -33,7 +33,6 @@ import logging
 import math
 import signal
 import sys
-import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -353,17 +352,18 @@ def _cmd_p2os_sim(args: argparse.Namespace) -> int:
         print(f"facl-nav p2os-sim: cannot open the transport: {exc}", file=sys.stderr)
         emu.stop()
         return 1
-    done = threading.Event()
     caught: list[int] = []
 
     def _stop(signum: int, frame: Any) -> None:
-        caught.append(signum)  # only records: the main loop below ends the server
-        done.set()
+        # Only records (a list append takes no lock): the main loop below sees it and ends
+        # the server. Setting a threading.Event here could deadlock: the handler runs on
+        # the main thread, which may hold that Event's lock inside its own wait.
+        caught.append(signum)
 
     previous = {s: signal.signal(s, _stop) for s in interrupts.SAFETY_SIGNALS}
     try:
         emu.start()
-        _serve_until(emu, done, args.duration)
+        _serve_until(emu, caught, args.duration)
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
@@ -380,14 +380,18 @@ def _cmd_p2os_sim(args: argparse.Namespace) -> int:
     return 0
 
 
-def _serve_until(emu: Any, done: threading.Event, duration: float | None) -> None:
-    """Return on a signal (``done``), after ``duration`` s, or when serving ended."""
+def _serve_until(emu: Any, caught: list[int], duration: float | None) -> None:
+    """Return on a signal (``caught`` not empty), after ``duration`` s, or when serving ended.
+
+    Polls every 50 ms with :func:`time.sleep`, which takes no lock a signal handler could
+    need.
+    """
     deadline = math.inf if duration is None else time.monotonic() + duration
-    while not done.is_set() and not emu.finished.is_set():
+    while not caught and not emu.finished.is_set():
         left = deadline - time.monotonic()
         if left <= 0:
             return
-        done.wait(min(left, 0.05))
+        time.sleep(min(left, 0.05))
 
 
 # ----------------------------------------------------------------------------- run
