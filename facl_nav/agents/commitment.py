@@ -20,6 +20,28 @@ where the law slows the robot to 70 mm/s, and the near peak of the fused front s
 :func:`committed_turn` is one step of it; :class:`Commitment` applies it to the observation
 rows of a task (where its front groups and goal bearing are) and keeps the per-row state
 SB3's ``predict(state, episode_start)`` carries.
+
+The ``"escape"`` readout (a departure from the paper) adds a Bug-like escape from concave
+obstacles to the commitment. Inside a U whose bottom faces the goal, the commitment turns
+the robot away from the bottom, and as soon as the front opens the rules steer it back at
+the goal, into the bottom again: a loop the robot never leaves, since a memoryless policy
+sees the same readings each time round (benchmarks/RESULTS.md, "the concave trap"). The
+escape remembers where the loop began, as Lumelsky and Stepanov's Bug algorithms do:
+
+* it starts when the front closes (the commitment takes a direction) while the goal lies
+  within :data:`ESCAPE_GOAL_AHEAD_DEG` of the heading: the obstacle stands between the
+  robot and its goal. The escape keeps the commitment's direction and the goal distance
+  at the start, the *hit distance*;
+* while it lasts, the learned rules read the goal at :data:`ESCAPE_SIDE_DEG` to the side
+  away from which the commitment turned (the obstacle's side) instead of at its real
+  bearing, and a closing front turns the robot the escape's way: the fused behaviour
+  drives along the obstacle, towards a goal it cannot pass, and so follows its wall;
+* it ends when the goal is :data:`ESCAPE_LEAVE_M` nearer than the hit distance (the robot
+  got past the obstacle), or :data:`ESCAPE_GIVE_UP_M` farther (it is following a wall
+  that leads away: the room's, or a long one), and the rules read the real bearing again.
+
+Its state is three numbers per row: the commitment's direction, the escape's direction
+(0: no escape) and the hit distance (m).
 """
 
 from __future__ import annotations
@@ -34,6 +56,24 @@ from facl_nav.envs.tasks import FRONT_GROUP_NAMES, GOAL_OBSERVATION_NAMES
 
 #: The front distance (m) under which the committed readout holds its turn's direction.
 COMMIT_FRONT_M = 0.4
+
+# The escape (module docstring). Screened on the fused v1 models of seeds 0-5 (300,000 steps,
+# benchmarks/screens/escape_screen.py): the U trap from 0-1 % to 68-100 %, the 100 held-out
+# maps 3 points lower on average (the escape's detours along walls it did not need to
+# follow). Goal ahead 20-45 deg, a side bearing of 45-120 deg and a give-up distance of
+# 2.5-3 m gave the same within 2 points; a leave margin of 0 or 0.1 m fails the U (inside it
+# some points are nearer the goal than the hit), and without the give-up the maps lose 2
+# more points (escapes along the room's walls, the long way round).
+#: An escape starts only if the goal lies within this bearing of the heading (deg).
+ESCAPE_GOAL_AHEAD_DEG = 30.0
+#: During an escape the rules read the goal at this bearing (deg) on the obstacle's side.
+ESCAPE_SIDE_DEG = 90.0
+#: An escape ends when the goal is this much nearer than at its start (m) ...
+ESCAPE_LEAVE_M = 0.3
+#: ... or this much farther (m).
+ESCAPE_GIVE_UP_M = 3.0
+#: The state of one row of the escape readout: held direction, escape direction, hit (m).
+ESCAPE_STATE_WIDTH = 3
 
 
 def committed_turn(
@@ -69,13 +109,38 @@ def committed_turn(
     return direction * max_turn_deg_s, direction
 
 
+def escape_goes_on(goal_m: float, escape: float, hit_m: float) -> float:
+    """The escape's direction after its end test (module docstring): ``escape`` (-1 or +1)
+    while the goal distance ``goal_m`` (m) stays within (hit - :data:`ESCAPE_LEAVE_M`,
+    hit + :data:`ESCAPE_GIVE_UP_M`] of the hit distance ``hit_m`` (m), else 0; 0 stays 0."""
+    if escape == 0.0:
+        return 0.0
+    if goal_m < hit_m - ESCAPE_LEAVE_M or goal_m > hit_m + ESCAPE_GIVE_UP_M:
+        return 0.0
+    return escape
+
+
+def escape_bearing(escape: float) -> float:
+    """The goal bearing (rad, + left) the rules read during an escape of direction
+    ``escape`` (+1: the robot turned left, the obstacle is on its right)."""
+    return -escape * math.radians(ESCAPE_SIDE_DEG)
+
+
+def escape_starts(held_before: float, held_after: float, goal_angle_rad: float) -> bool:
+    """Does an escape start? The commitment has just taken a direction (``held_before``
+    0, ``held_after`` not) with the goal within :data:`ESCAPE_GOAL_AHEAD_DEG` ahead."""
+    ahead = abs(goal_angle_rad) < math.radians(ESCAPE_GOAL_AHEAD_DEG)
+    return held_before == 0.0 and held_after != 0.0 and ahead
+
+
 @dataclass(frozen=True)
 class Commitment:
-    """Where the committed readout reads the front and the goal's bearing in an
+    """Where the committed readout reads the front and the goal (bearing, distance) in an
     observation, and its two turn rates (deg/s): the smallest and largest candidate."""
 
     front: tuple[int, int]
     goal_angle: int | None
+    goal_distance: int | None
     min_turn_deg_s: float
     max_turn_deg_s: float
 
@@ -86,33 +151,84 @@ class Commitment:
         if not all(n in names for n in FRONT_GROUP_NAMES):
             return None
         turns = [abs(r) for r in rotations if r != 0.0]
-        angle = GOAL_OBSERVATION_NAMES[0]
+        angle, distance = GOAL_OBSERVATION_NAMES
         return cls(
             front=(names.index(FRONT_GROUP_NAMES[0]), names.index(FRONT_GROUP_NAMES[1])),
             goal_angle=names.index(angle) if angle in names else None,
+            goal_distance=names.index(distance) if distance in names else None,
             min_turn_deg_s=min(turns),
             max_turn_deg_s=max(turns),
         )
 
     @staticmethod
-    def start(state: Any, episode_start: Any, n: int) -> np.ndarray:
-        """The held directions of ``n`` rows: ``state`` (None: all 0), then 0 where
-        ``episode_start`` is True; a ValueError for a state of another shape."""
+    def start(state: Any, episode_start: Any, n: int, escape: bool = False) -> np.ndarray:
+        """The states of ``n`` rows: ``state`` (None: all 0), then 0 where ``episode_start``
+        is True; a ValueError for a state of another shape.
+
+        The committed readout's state is one held direction per row, shape ``(n,)``; the
+        escape readout's (``escape=True``) is ``(n, 3)``: held direction, escape direction
+        (each -1, 0 or 1) and hit distance (m, finite, >= 0).
+        """
+        shape = (n, ESCAPE_STATE_WIDTH) if escape else (n,)
         if state is None:
-            return np.zeros(n)
+            return np.zeros(shape)
         try:
-            held = np.array(state, dtype=np.float64).reshape(-1)
+            held = np.array(state, dtype=np.float64)
         except (TypeError, ValueError):
             held = np.full(n + 1, np.nan)  # not numbers: refused below
-        if held.shape != (n,) or not np.all(np.isin(held, (-1.0, 0.0, 1.0))):
+        directions = held[..., :2] if escape and held.ndim == 2 else held
+        if (
+            held.shape != shape
+            or not np.all(np.isin(directions, (-1.0, 0.0, 1.0)))
+            or not np.all(np.isfinite(held))
+            or (escape and np.any(held[:, 2] < 0.0))
+        ):
+            what = (
+                "three numbers per observation row (held direction and escape direction,"
+                " each -1, 0 or 1, and the hit distance in m, >= 0)"
+                if escape
+                else "one direction (-1, 0 or 1) per observation row"
+            )
             raise ValueError(
-                f"the committed readout's state must be the array predict returned, one"
-                f" direction (-1, 0 or 1) per observation row ({n}), got {state!r}"
+                f"the {'escape' if escape else 'committed'} readout's state must be the"
+                f" array predict returned, {what}, shape {shape}, got {state!r}"
             )
         if episode_start is not None:
             starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
             held[starts] = 0.0
         return held
+
+    def escape_row(self, row: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """The escape's first half on one row: end it if its test says so (``state`` is
+        updated in place), and return the row the rules read (the goal at the escape's
+        side bearing while it lasts, the row itself otherwise)."""
+        assert self.goal_angle is not None and self.goal_distance is not None
+        state[1] = escape_goes_on(float(row[self.goal_distance]), state[1], state[2])
+        if state[1] == 0.0:
+            return row
+        seen = np.array(row, copy=True)
+        seen[self.goal_angle] = escape_bearing(state[1])
+        state[0] = state[1]  # a closing front turns the escape's way
+        return seen
+
+    def escape_turn(
+        self, row: np.ndarray, rot: float, state: np.ndarray, commit_front_m: float
+    ) -> float:
+        """The escape's second half: the commitment's turn (:meth:`turn`) on the row the
+        rules read, and the start of an escape (``state`` updated in place); ``row`` is the
+        real observation. Returns the rotation to execute (deg/s)."""
+        assert self.goal_angle is not None and self.goal_distance is not None
+        escaping = state[1] != 0.0
+        seen_angle = escape_bearing(state[1]) if escaping else float(row[self.goal_angle])
+        front = min(float(row[self.front[0]]), float(row[self.front[1]]))
+        before = state[0]
+        rot, state[0] = committed_turn(
+            rot, front, seen_angle, before, commit_front_m, self.min_turn_deg_s,
+            self.max_turn_deg_s,
+        )  # fmt: skip
+        if not escaping and escape_starts(before, state[0], float(row[self.goal_angle])):
+            state[1], state[2] = state[0], float(row[self.goal_distance])
+        return rot
 
     def turn(
         self, row: np.ndarray, rot: float, held: float, commit_front_m: float

@@ -40,7 +40,7 @@ numbers (also written next to the code that implements each of them):
 The executed action is the one whose qualities are updated: the elected indices that make
 the global action are the ones added to the actor trace.
 
-The greedy policy (``predict(deterministic=True)``) reads the learned table in one of three
+The greedy policy (``predict(deterministic=True)``) reads the learned table in one of four
 ways (:attr:`FACLParams.greedy_readout`):
 
 * ``"weighted"`` (the paper's): each firing rule elects its best-quality action and (4)
@@ -60,6 +60,12 @@ ways (:attr:`FACLParams.greedy_readout`):
   no longer cancel into a hold; with the front open the command is (4) itself. It is the
   one readout with a policy state (one direction per episode, SB3's ``predict(state,
   episode_start)``).
+* ``"escape"`` (a departure): the committed readout with a Bug-like escape from concave
+  obstacles (:mod:`facl_nav.agents.commitment`): when the front closes with the goal
+  ahead, the rules read the goal at the obstacle's side until the goal is nearer than it
+  was then (or much farther), so the robot follows the obstacle's wall out of a U instead of
+  looping back into it. Its state is three numbers per episode. On a task without a goal it
+  is the committed readout.
 
 Training is the paper's with every readout.
 
@@ -99,7 +105,7 @@ READABLE_FORMATS = (1, 2)
 #: Number of elections after which the directed-exploration term (24) is taken as 0.
 DIRECTED_HORIZON = 64
 #: How the greedy policy reads the rules (:attr:`FACLParams.greedy_readout`).
-GREEDY_READOUTS = ("weighted", "consensus", "committed")
+GREEDY_READOUTS = ("weighted", "consensus", "committed", "escape")
 #: Exploration vectors drawn per refill of the psi stream (about this many numbers).
 PSI_BLOCK_NUMBERS = 1 << 16
 
@@ -127,7 +133,8 @@ class FACLParams:
         directed: use the directed exploration (24)-(25).
         trace_floor: traces below this are set to 0.
         greedy_readout: how the greedy policy reads the rules (module docstring):
-            ``"weighted"``, the paper's (4), ``"consensus"`` or ``"committed"``.
+            ``"weighted"``, the paper's (4), ``"consensus"``, ``"committed"`` or
+            ``"escape"``.
         commit_front_m: the front distance (m, > 0) under which the ``"committed"``
             readout holds its turn's direction (:mod:`facl_nav.agents.commitment`).
     """
@@ -253,7 +260,10 @@ _V1_CHANGES: dict[str, dict[str, Any]] = {
     # 79 %; the paper's protocol stays at 100 % (benchmarks/RESULTS.md, "greedy readout").
     # The consensus readout lifts the maps less (87.5 %, 10 seeds) and breaks the protocol
     # (two seeds at 0 %: it chatters between opposite turns): in no preset.
-    "fused": {"greedy_readout": "committed"},
+    # The escape readout (the commitment with a Bug-like escape from concave obstacles,
+    # agents/commitment.py) leaves the U trap: 68-100 % of 100 starts on seeds 0-5 against
+    # 0-1 % with the commitment alone, for 3 points of the maps (benchmarks/RESULTS.md).
+    "fused": {"greedy_readout": "escape"},
 }
 #: Parameters per (behaviour, task version). Goal seeking and fusion are the paper's
 #: (sections 4.1, 4.3); the paper gives none for avoidance, which keeps the goal-seeking
@@ -1144,7 +1154,9 @@ class FACL:
         ``state``. Nothing is learned.
 
         ``state`` and ``episode_start`` are SB3's: the ``"committed"`` greedy readout keeps
-        one number per row, the turn direction it holds (:mod:`facl_nav.agents.commitment`);
+        one number per row, the turn direction it holds, the ``"escape"`` readout three
+        (``(n, 3)``: held direction, escape direction, hit distance in m; see
+        :mod:`facl_nav.agents.commitment`);
         pass the returned ``state`` back with the next observations of the same episodes,
         and ``episode_start`` (one bool per row) True at an episode's first step (None at
         the first call is the start of every row). Any other readout, a task without front
@@ -1158,11 +1170,16 @@ class FACL:
         out = np.zeros(2)
         actions = np.empty((len(batch), self.action_dim), dtype=np.float32)
         consensus = deterministic and self.params.greedy_readout == "consensus"
-        commit = self._commitment if self.params.greedy_readout == "committed" else None
+        readout = self.params.greedy_readout
+        commit = self._commitment if readout in ("committed", "escape") else None
+        escape = readout == "escape" and commit is not None and commit.goal_angle is not None
         committed = deterministic and commit is not None
         if committed:
-            state = commit.start(state, episode_start, len(batch))
+            state = commit.start(state, episode_start, len(batch), escape)
         for k, row in enumerate(batch):
+            real = row
+            if committed and escape:
+                row = commit.escape_row(real, state[k])
             x = row[self.obs_index]
             if consensus:
                 nb_consensus(
@@ -1178,7 +1195,9 @@ class FACL:
                 x, f.peaks_flat, f.offsets, f.strides, a.q, a.counts, rules, phi, elected,
                 out, psi, self.params.s_p, self._rho_tab, self.actions, bool(deterministic),
             )  # fmt: skip
-            if committed:
+            if committed and escape:
+                out[0] = commit.escape_turn(real, out[0], state[k], self.params.commit_front_m)
+            elif committed:
                 out[0], state[k] = commit.turn(row, out[0], state[k], self.params.commit_front_m)
             actions[k] = self._to_action(out)
         return (actions[0] if single else actions), state
