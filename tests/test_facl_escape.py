@@ -10,6 +10,7 @@ import pytest
 
 import facl_nav  # noqa: F401  (registers the env ids)
 from facl_nav.agents.commitment import (
+    ESCAPE_FRONT_M,
     ESCAPE_GIVE_UP_M,
     ESCAPE_LEAVE_M,
     escape_bearing,
@@ -22,7 +23,7 @@ FUSED = "facl_nav/FusedNavigation-v1"
 
 
 def test_an_escape_lasts_while_the_goal_is_not_much_nearer_nor_farther_than_at_the_hit() -> None:
-    assert (ESCAPE_LEAVE_M, ESCAPE_GIVE_UP_M) == (0.3, 3.0)
+    assert (ESCAPE_LEAVE_M, ESCAPE_GIVE_UP_M, ESCAPE_FRONT_M) == (0.3, 3.0, 0.5)
     assert escape_goes_on(2.3, 1.0, 2.5) == 1.0  # 0.2 m nearer: on
     assert escape_goes_on(2.2, -1.0, 2.5) == -1.0  # exactly 0.3 m nearer: still on
     assert escape_goes_on(2.19, -1.0, 2.5) == 0.0  # past the leave margin: over
@@ -34,11 +35,12 @@ def test_an_escape_lasts_while_the_goal_is_not_much_nearer_nor_farther_than_at_t
 def test_the_rules_read_the_goal_on_the_obstacles_side_and_an_escape_needs_the_goal_ahead() -> None:
     assert escape_bearing(1.0) == pytest.approx(-math.pi / 2)  # turned left: wall on the right
     assert escape_bearing(-1.0) == pytest.approx(math.pi / 2)
-    ahead = math.radians(29.9)
-    assert escape_starts(0.0, 1.0, ahead) and escape_starts(0.0, -1.0, -ahead)
-    assert not escape_starts(0.0, 1.0, math.radians(30.1))  # the goal off to the side
-    assert not escape_starts(1.0, 1.0, 0.0)  # the direction was already held
-    assert not escape_starts(0.0, 0.0, 0.0)  # the front is open
+    ahead, wall = math.radians(29.9), (0.3, 0.49)
+    assert escape_starts(0.0, 1.0, wall, ahead) and escape_starts(0.0, -1.0, wall, -ahead)
+    assert not escape_starts(0.0, 1.0, wall, math.radians(30.1))  # the goal off to the side
+    assert not escape_starts(0.0, 1.0, (0.3, 0.5), ahead)  # a corner: one front group open
+    assert not escape_starts(1.0, 1.0, wall, 0.0)  # the direction was already held
+    assert not escape_starts(0.0, 0.0, wall, 0.0)  # the front is open
 
 
 def _obs(front: float, goal_angle: float, goal_m: float) -> np.ndarray:
@@ -90,15 +92,18 @@ def test_a_front_closing_with_the_goal_aside_is_the_commitment_alone_and_a_start
     agent, weighted = _agents()
     committed = FACL(gym.make(FUSED), seed=0, greedy_readout="committed")
     committed.arrays.q[:] = agent.arrays.q
-    obs = np.stack([_obs(0.3, math.radians(60), 3.0), _obs(1.5, 0.2, 3.0)])
+    corner = _obs(0.3, 0.1, 3.0)
+    corner[1] = 0.8  # one front group open: a corner, no escape
+    obs = np.stack([_obs(0.3, math.radians(60), 3.0), _obs(1.5, 0.2, 3.0), corner])
     action, state = agent.predict(obs, deterministic=True)
     c_action, c_state = committed.predict(obs, deterministic=True)
     np.testing.assert_allclose(action, c_action)
     np.testing.assert_array_equal(state[:, 0], c_state)
-    np.testing.assert_array_equal(state[:, 1], [0.0, 0.0])  # no escape: the goal was aside
-    escaping = np.array([[1.0, 1.0, 3.0], [-1.0, -1.0, 2.0]])
-    _, state = agent.predict(obs, escaping, [True, True], deterministic=True)
-    np.testing.assert_array_equal(state, np.column_stack([c_state, [0.0, 0.0], [0.0, 0.0]]))
+    np.testing.assert_array_equal(state[:, 1], [0.0, 0.0, 0.0])  # the goal aside; a corner
+    assert c_state[2] != 0.0  # the commitment itself turns at the corner
+    escaping = np.array([[1.0, 1.0, 3.0], [-1.0, -1.0, 2.0], [1.0, 1.0, 1.0]])
+    _, state = agent.predict(obs, escaping, [True, True, True], deterministic=True)
+    np.testing.assert_array_equal(state, np.column_stack([c_state, np.zeros(3), np.zeros(3)]))
 
 
 def test_the_escape_readouts_state_is_refused_in_any_other_shape() -> None:

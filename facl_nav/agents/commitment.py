@@ -28,10 +28,11 @@ the goal, into the bottom again: a loop the robot never leaves, since a memoryle
 sees the same readings each time round (benchmarks/RESULTS.md, "the concave trap"). The
 escape remembers where the loop began, as Lumelsky and Stepanov's Bug algorithms do:
 
-* it starts when the front closes (the commitment takes a direction) while the goal lies
-  within :data:`ESCAPE_GOAL_AHEAD_DEG` of the heading: the obstacle stands between the
-  robot and its goal. The escape keeps the commitment's direction and the goal distance
-  at the start, the *hit distance*;
+* it starts when the front closes (the commitment takes a direction) across the way (both
+  front groups under :data:`ESCAPE_FRONT_M`, a wall rather than a corner) while the goal
+  lies within :data:`ESCAPE_GOAL_AHEAD_DEG` of the heading: the obstacle stands between
+  the robot and its goal. The escape keeps the commitment's direction and the goal
+  distance at the start, the *hit distance*;
 * while it lasts, the learned rules read the goal at :data:`ESCAPE_SIDE_DEG` to the side
   away from which the commitment turned (the obstacle's side) instead of at its real
   bearing, and a closing front turns the robot the escape's way: the fused behaviour
@@ -58,13 +59,18 @@ from facl_nav.envs.tasks import FRONT_GROUP_NAMES, GOAL_OBSERVATION_NAMES
 COMMIT_FRONT_M = 0.4
 
 # The escape (module docstring). Screened on the fused v1 models of seeds 0-5 (300,000 steps,
-# benchmarks/screens/escape_screen.py): the U trap from 0-1 % to 68-100 %, the 100 held-out
-# maps 3 points lower on average (the escape's detours along walls it did not need to
-# follow). Goal ahead 20-45 deg, a side bearing of 45-120 deg and a give-up distance of
-# 2.5-3 m gave the same within 2 points; a leave margin of 0 or 0.1 m fails the U (inside it
-# some points are nearer the goal than the hit), and without the give-up the maps lose 2
-# more points (escapes along the room's walls, the long way round).
-#: An escape starts only if the goal lies within this bearing of the heading (deg).
+# benchmarks/screens/escape_screen.py, benchmarks/RESULTS.md "the concave trap"): the U
+# trap from 0-1 % to 91-100 %, the 100 held-out maps 3.5 points lower on average (detours
+# along walls the robot did not need to follow). A leave margin of 0 or 0.1 m fails the U
+# (inside it some points are nearer the goal than the hit); without the give-up the maps
+# lose 2 more points (escapes along the room's walls, the long way round); without the
+# front condition the paper's protocol falls from 93-100 % to 30-50 % on seeds 4, 7 and 9
+# (an escape started at a corner the commitment alone passes); with the goal within 5-15
+# deg instead of 30 the U falls to 2-92 %. Any side bearing from 25 deg reads the same
+# (the fused bearing sets peak at +-25 deg).
+#: An escape starts only if both front groups read under this (m) ...
+ESCAPE_FRONT_M = 0.5
+#: ... and the goal lies within this bearing of the heading (deg).
 ESCAPE_GOAL_AHEAD_DEG = 30.0
 #: During an escape the rules read the goal at this bearing (deg) on the obstacle's side.
 ESCAPE_SIDE_DEG = 90.0
@@ -126,11 +132,15 @@ def escape_bearing(escape: float) -> float:
     return -escape * math.radians(ESCAPE_SIDE_DEG)
 
 
-def escape_starts(held_before: float, held_after: float, goal_angle_rad: float) -> bool:
+def escape_starts(
+    held_before: float, held_after: float, fronts_m: tuple[float, float], goal_angle_rad: float
+) -> bool:
     """Does an escape start? The commitment has just taken a direction (``held_before``
-    0, ``held_after`` not) with the goal within :data:`ESCAPE_GOAL_AHEAD_DEG` ahead."""
+    0, ``held_after`` not), both front groups ``fronts_m`` (m) read under
+    :data:`ESCAPE_FRONT_M` and the goal is within :data:`ESCAPE_GOAL_AHEAD_DEG` ahead."""
+    across = max(fronts_m) < ESCAPE_FRONT_M
     ahead = abs(goal_angle_rad) < math.radians(ESCAPE_GOAL_AHEAD_DEG)
-    return held_before == 0.0 and held_after != 0.0 and ahead
+    return held_before == 0.0 and held_after != 0.0 and across and ahead
 
 
 @dataclass(frozen=True)
@@ -220,13 +230,13 @@ class Commitment:
         assert self.goal_angle is not None and self.goal_distance is not None
         escaping = state[1] != 0.0
         seen_angle = escape_bearing(state[1]) if escaping else float(row[self.goal_angle])
-        front = min(float(row[self.front[0]]), float(row[self.front[1]]))
+        fronts = (float(row[self.front[0]]), float(row[self.front[1]]))
         before = state[0]
         rot, state[0] = committed_turn(
-            rot, front, seen_angle, before, commit_front_m, self.min_turn_deg_s,
+            rot, min(fronts), seen_angle, before, commit_front_m, self.min_turn_deg_s,
             self.max_turn_deg_s,
         )  # fmt: skip
-        if not escaping and escape_starts(before, state[0], float(row[self.goal_angle])):
+        if not escaping and escape_starts(before, state[0], fronts, float(row[self.goal_angle])):
             state[1], state[2] = state[0], float(row[self.goal_distance])
         return rot
 

@@ -1,0 +1,110 @@
+"""Screen: the escape readout's constants on the fused v1 rules (readout only, no training).
+
+For each seed, FACL learns FusedNavigation-v1 with its preset (300,000 steps on the random
+maps, and 100,000 on the paper's ``cluttered`` map; the models are kept in ``--models`` and
+reused); then its greedy policy is read with the committed readout (the escape off) and
+with the escape readout at each variant of the escape's constants
+(:mod:`facl_nav.agents.commitment`: ``ESCAPE_FRONT_M``, ``ESCAPE_GOAL_AHEAD_DEG``,
+``ESCAPE_SIDE_DEG``, ``ESCAPE_LEAVE_M``, ``ESCAPE_GIVE_UP_M``; a variant is a JSON object of
+some of them) and evaluated on the concave trap (the ``u_dead_end`` map from 100 starts in
+front of the U, as in ``learn_facl.py``), the 100 held-out maps and the paper's protocol
+(the ``cluttered`` map with sonar noise, as in ``paper_protocol.py``). The training does not
+depend on the readout, so one model per seed serves every variant. One JSON line per seed
+and variant goes to stdout and to ``--out``.
+
+Usage::
+
+    python benchmarks/screens/escape_screen.py --seeds 0,1,2,3 \
+        --variants '[{}, {"ESCAPE_GIVE_UP_M": 1e9}, {"ESCAPE_LEAVE_M": 0.1}]'
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+import facl_nav  # noqa: F401  (registers the ids)
+from facl_nav.agents import commitment
+from facl_nav.agents.facl import FACL
+from facl_nav.evaluation import batch_policy, eval_seeds, run_episodes, summarize
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from learn_facl import NOISE, evaluate_u  # noqa: E402
+
+ENV_ID = "facl_nav/FusedNavigation-v1"
+PROTOCOL_STEPS = 100_000
+CONSTANTS = (
+    "ESCAPE_FRONT_M",
+    "ESCAPE_GOAL_AHEAD_DEG",
+    "ESCAPE_SIDE_DEG",
+    "ESCAPE_LEAVE_M",
+    "ESCAPE_GIVE_UP_M",
+)
+
+
+def trained(seed: int, models: Path, steps: int, scenario: str = "random") -> FACL:
+    """The fused v1 model of ``seed`` on ``scenario``: loaded from ``models``, else learned."""
+    path = models / f"fused_v1_{scenario}_seed{seed}_{steps}.zip"
+    if path.exists():
+        return FACL.load(path)
+    agent = FACL(gym.make(ENV_ID, scenario=scenario), seed=seed).learn(steps)
+    models.mkdir(parents=True, exist_ok=True)
+    agent.save(path)
+    return agent
+
+
+def evaluate(agent: FACL, protocol: FACL, readout: str, episodes: int) -> dict[str, float]:
+    """Success rates on the U trap, the held-out maps (``agent``) and the paper's protocol
+    (``protocol``), both read with ``readout``."""
+    for a in (agent, protocol):
+        a.params = dataclasses.replace(a.params, greedy_readout=readout)
+    u = evaluate_u(batch_policy(agent), ENV_ID, episodes)["success_rate"]
+    envs = [gym.make(ENV_ID) for _ in range(episodes)]
+    maps = summarize(run_episodes(envs, batch_policy(agent), eval_seeds(episodes), True), True)
+    envs = [gym.make(ENV_ID, scenario="cluttered", **NOISE) for _ in range(episodes)]
+    paper = summarize(run_episodes(envs, batch_policy(protocol), eval_seeds(episodes), True), True)
+    return {"u": u, "maps": maps["success_rate"], "protocol": paper["success_rate"]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="0,1,2,3", help="comma-separated training seeds")
+    parser.add_argument("--variants", type=json.loads, default=[{}], help="JSON list")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--steps", type=int, default=300_000)
+    parser.add_argument("--models", type=Path, default=Path("benchmarks/results/screens/models"))
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/screens/escape.jsonl"))
+    args = parser.parse_args()
+    warnings.filterwarnings("ignore", message=".*is out of date.*")
+    defaults = {name: getattr(commitment, name) for name in CONSTANTS}
+    for variant in args.variants:
+        unknown = sorted(set(variant) - set(CONSTANTS))
+        if unknown:
+            parser.error(f"unknown constant(s) {unknown}; allowed: {', '.join(CONSTANTS)}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with args.out.open("a") as out:
+        for seed in (int(s) for s in args.seeds.split(",")):
+            agent = trained(seed, args.models, args.steps)
+            protocol = trained(seed, args.models, PROTOCOL_STEPS, "cluttered")
+            cases: list[tuple[str, dict[str, Any]]] = [("committed", {})]
+            cases += [("escape", variant) for variant in args.variants]
+            for readout, variant in cases:
+                for name in CONSTANTS:
+                    setattr(commitment, name, variant.get(name, defaults[name]))
+                row: dict[str, Any] = {"seed": seed, "readout": readout, "variant": variant}
+                row.update(evaluate(agent, protocol, readout, args.episodes))
+                print(json.dumps(row), flush=True)
+                out.write(json.dumps(row) + "\n")
+            for name, value in defaults.items():
+                setattr(commitment, name, value)
+
+
+if __name__ == "__main__":
+    main()
