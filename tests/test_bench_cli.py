@@ -108,8 +108,8 @@ def test_bench_on_a_v1_id_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     facl = records["facl"]
     assert facl["env_kwargs"]["action_type"] == "continuous"
     v1_preset = json.loads(json.dumps(asdict(preset("obstacle_avoidance", 1))))
-    del v1_preset["greedy_readout"], v1_preset["commit_front_m"]  # at the paper's: left out
-    assert facl["identity"]["agent_params"]["params"] == v1_preset
+    assert (v1_preset["greedy_readout"], v1_preset["commit_front_m"]) == ("committed", 0.45)
+    assert facl["identity"]["agent_params"]["params"] == v1_preset  # off their defaults: kept
     summary = json.loads((out / "summary.json").read_text())
     assert summary["env_ids"] == [env_id]
     assert summary["final"][env_id]["ppo"]["spl"]["point"] is None  # no goal in avoidance

@@ -31,7 +31,12 @@ def test_a_closing_front_takes_the_readouts_turn_or_else_the_goals_side() -> Non
     assert _turn(9.9, 0.3, -0.2, 0.0) == (-20.0, -1.0)  # under it: the goal's side (right)
     assert _turn(0.0, 0.3, 0.2, 0.0) == (20.0, 1.0)
     assert _turn(0.0, 0.3, 0.0, 0.0) == (20.0, 1.0)  # a tie: left
-    assert _turn(0.0, 0.3, None, 0.0) == (20.0, 1.0)  # no goal: left
+    assert _turn(0.0, 0.3, None, 0.0) == (20.0, 1.0)  # no goal, no sides: left
+    # no goal: away from the nearer side (right, left readings in m); left on a tie
+    assert committed_turn(0.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.5, 0.9)) == (20.0, 1.0)
+    assert committed_turn(5.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.9, 0.5)) == (-20.0, -1.0)
+    assert committed_turn(0.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.7, 0.7)) == (20.0, 1.0)
+    assert committed_turn(10.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.9, 0.5)) == (20.0, 1.0)
 
 
 def test_a_closed_front_keeps_the_held_turn_whatever_the_rules_elect() -> None:
@@ -133,3 +138,12 @@ def test_the_evaluation_carries_a_policy_state_row_by_row_to_the_episodes_end() 
     # a second evaluation with the same policy starts afresh
     run_episodes(envs[:1], policy, [100000], True)
     assert agent.calls[longest] == (1, [True])
+
+
+def test_the_v1_presets_read_avoidance_committed_and_the_fusion_with_the_escape() -> None:
+    from facl_nav.agents.facl import preset
+
+    avoid = preset("obstacle_avoidance", 1)
+    assert (avoid.greedy_readout, avoid.commit_front_m) == ("committed", 0.45)
+    assert preset("fused", 1).greedy_readout == "escape"
+    assert preset("obstacle_avoidance", 0).greedy_readout == "weighted"  # v0: the paper's

@@ -10,7 +10,8 @@ of one number per episode (``direction``: -1 right, +1 left, 0 none):
   the readout's own, and no direction is held;
 * when the front closes (under ``commit_front_m``), a direction is taken once: the
   readout's turn if it is at least ``min_turn_deg_s`` (the smallest candidate turn),
-  else the goal's side (left on a tie);
+  else the goal's side, or on a task without goal away from the nearer side (the nearer
+  of each side's two sonar groups, as the avoidance reward compares them); left on a tie;
 * while it stays closed, the robot turns that way at ``max_turn_deg_s`` (the largest
   candidate turn), whatever the rules elect, until the front opens.
 
@@ -53,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from facl_nav.envs.tasks import FRONT_GROUP_NAMES, GOAL_OBSERVATION_NAMES
+from facl_nav.envs.tasks import FRONT_GROUP_NAMES, GOAL_OBSERVATION_NAMES, SONAR_GROUP_NAMES
 
 #: The front distance (m) under which the committed readout holds its turn's direction.
 COMMIT_FRONT_M = 0.4
@@ -90,6 +91,7 @@ def committed_turn(
     commit_front_m: float,
     min_turn_deg_s: float,
     max_turn_deg_s: float,
+    sides_m: tuple[float, float] | None = None,
 ) -> tuple[float, float]:
     """One step of the commitment (module docstring).
 
@@ -101,6 +103,8 @@ def committed_turn(
         commit_front_m: the front distance (m) under which the direction is held.
         min_turn_deg_s: a readout turn at least this fast gives the direction (deg/s).
         max_turn_deg_s: the rate of the held turn (deg/s).
+        sides_m: without goal, the nearest reading on the right and on the left (m);
+            None: left.
 
     Returns:
         ``(rotation deg/s, direction)``: the command to execute and the state to pass on.
@@ -110,8 +114,10 @@ def committed_turn(
     if direction == 0.0:
         if abs(rot_deg_s) >= min_turn_deg_s:
             direction = math.copysign(1.0, rot_deg_s)
+        elif goal_angle_rad is not None:
+            direction = -1.0 if goal_angle_rad < 0.0 else 1.0
         else:
-            direction = -1.0 if goal_angle_rad is not None and goal_angle_rad < 0.0 else 1.0
+            direction = -1.0 if sides_m is not None and sides_m[1] < sides_m[0] else 1.0
     return direction * max_turn_deg_s, direction
 
 
@@ -149,6 +155,7 @@ class Commitment:
     observation, and its two turn rates (deg/s): the smallest and largest candidate."""
 
     front: tuple[int, int]
+    groups: tuple[int, int, int, int]
     goal_angle: int | None
     goal_distance: int | None
     min_turn_deg_s: float
@@ -157,13 +164,14 @@ class Commitment:
     @classmethod
     def of(cls, names: tuple[str, ...], rotations: tuple[float, ...]) -> Commitment | None:
         """The commitment of a task with these observations and rotations; None without
-        front sonar groups (goal seeking), where the readout is the weighted sum."""
-        if not all(n in names for n in FRONT_GROUP_NAMES):
+        sonar groups (goal seeking), where the readout is the weighted sum."""
+        if not all(n in names for n in SONAR_GROUP_NAMES):
             return None
         turns = [abs(r) for r in rotations if r != 0.0]
         angle, distance = GOAL_OBSERVATION_NAMES
         return cls(
             front=(names.index(FRONT_GROUP_NAMES[0]), names.index(FRONT_GROUP_NAMES[1])),
+            groups=tuple(names.index(n) for n in SONAR_GROUP_NAMES),  # type: ignore[arg-type]
             goal_angle=names.index(angle) if angle in names else None,
             goal_distance=names.index(distance) if distance in names else None,
             min_turn_deg_s=min(turns),
@@ -246,6 +254,8 @@ class Commitment:
         """:func:`committed_turn` on one observation row."""
         front = min(float(row[self.front[0]]), float(row[self.front[1]]))
         angle = None if self.goal_angle is None else float(row[self.goal_angle])
+        g = [float(row[i]) for i in self.groups]  # right side, front right, front left, left
         return committed_turn(
-            rot, front, angle, held, commit_front_m, self.min_turn_deg_s, self.max_turn_deg_s
-        )
+            rot, front, angle, held, commit_front_m, self.min_turn_deg_s,
+            self.max_turn_deg_s, (min(g[0], g[1]), min(g[2], g[3])),
+        )  # fmt: skip
