@@ -36,6 +36,10 @@ ABLATIONS = {
         "fused",
         "fused side sets at the v0 peaks 0.35 / 0.8 / 1.6 m (FACL preset)",
     ),
+    "fused_committed_readout": (
+        "fused",
+        'the escape off: the committed readout (`greedy_readout="committed"`, FACL preset)',
+    ),
     "fused_weighted_readout": (
         "fused",
         'the paper\'s greedy readout, the weighted sum (4) (`greedy_readout="weighted"`, FACL '
@@ -47,6 +51,12 @@ ABLATIONS = {
     "avoid_no_min_turn": ("avoid", "`min_turn_deg_s=0`"),
     "avoid_no_escape": ("avoid", "`escape_speed_mm_s=None`"),
     "avoid_no_collision": ("avoid", "`collision_reward=0`"),
+    "avoid_weighted_readout": (
+        "avoid",
+        'the paper\'s greedy readout, the weighted sum (4) (`greedy_readout="weighted"`, FACL '
+        "preset)",
+    ),
+    "avoid_commit_040": ("avoid", "the commitment under 0.4 m (`commit_front_m=0.4`, FACL preset)"),
 }
 MECHANISMS = {
     "mech_no_residual": "Baird's residual off (`residual=False`: plain TD(lambda))",

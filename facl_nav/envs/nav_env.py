@@ -120,8 +120,9 @@ radians counter-clockwise from x, wrapped to (-pi, pi]. Each is documented on
     goal or aligned within 1 deg, -1 otherwise), ``success_reward=10`` and
     ``collision_reward=-10`` (arriving pays, touching costs).
   FACL's preset for the v1 ids (:data:`facl_nav.agents.facl.PRESETS`) is the paper's but
-  for goal seeking's ``s_p`` 0.3 and the fusion's greedy readout, ``"committed"`` (the
-  weighted sum (4) with the turn's direction held while the front is closed:
+  for goal seeking's ``s_p`` 0.3 and the greedy readouts of avoidance, ``"committed"`` (the
+  weighted sum (4) with the turn's direction held while the front is closed), and of the
+  fusion, ``"escape"`` (the same with a Bug-like escape from concave obstacles; both in
   :mod:`facl_nav.agents.commitment`); its fused fuzzy system has its front sets at 0.4 /
   0.8 m, its side sets at 0.3 / 0.6 / 1.2 m and its bearing sets at -25 / 0 / 25 deg
   (:data:`facl_nav.agents.fis.VERSION_PEAKS`).
