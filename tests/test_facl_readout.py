@@ -75,12 +75,13 @@ def test_greedy_readout_is_a_parameter_that_predict_follows_and_a_model_keeps(tm
         FACLParams(greedy_readout="vote")
 
 
-def test_every_preset_but_the_fused_v1_reads_the_greedy_policy_as_the_paper() -> None:
+def test_the_v0_presets_and_goal_seeking_read_the_greedy_policy_as_the_paper() -> None:
     for env_id, readout in (
-        ("facl_nav/FusedNavigation-v1", "committed"),
+        ("facl_nav/FusedNavigation-v1", "escape"),
         ("facl_nav/FusedNavigation-v0", "weighted"),
         ("facl_nav/GoalSeeking-v1", "weighted"),
-        ("facl_nav/ObstacleAvoidance-v1", "weighted"),
+        ("facl_nav/ObstacleAvoidance-v1", "committed"),
+        ("facl_nav/ObstacleAvoidance-v0", "weighted"),
     ):
         assert FACL(gym.make(env_id)).params.greedy_readout == readout, env_id
 
@@ -93,5 +94,5 @@ def test_a_benchmark_run_identity_leaves_out_the_readout_at_the_papers_value() -
     params = describe("facl_nav/FusedNavigation-v0")["params"]
     assert "greedy_readout" not in params and "commit_front_m" not in params
     assert params["s_p"] == 0.9
-    # the fused v1 preset's committed readout makes new runs
-    assert describe("facl_nav/FusedNavigation-v1")["params"]["greedy_readout"] == "committed"
+    # the fused v1 preset's escape readout makes new runs
+    assert describe("facl_nav/FusedNavigation-v1")["params"]["greedy_readout"] == "escape"

@@ -16,6 +16,7 @@ Usage::
 
     python benchmarks/screens/escape_screen.py --seeds 0,1,2,3 \
         --variants '[{}, {"ESCAPE_GIVE_UP_M": 1e9}, {"ESCAPE_LEAVE_M": 0.1}]'
+    python benchmarks/screens/escape_screen.py --table   # the markdown table of --out
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ from learn_facl import NOISE, evaluate_u  # noqa: E402
 
 ENV_ID = "facl_nav/FusedNavigation-v1"
 PROTOCOL_STEPS = 100_000
+#: A variant's value from which a constant is off (an escape that never ends or always starts).
+OFF = 1e8
 CONSTANTS = (
     "ESCAPE_FRONT_M",
     "ESCAPE_GOAL_AHEAD_DEG",
@@ -73,6 +76,39 @@ def evaluate(agent: FACL, protocol: FACL, readout: str, episodes: int) -> dict[s
     return {"u": u, "maps": maps["success_rate"], "protocol": paper["success_rate"]}
 
 
+def label(row: dict[str, Any]) -> str:
+    """A row's variant as a table label."""
+    if row["readout"] == "committed":
+        return "the commitment alone (no escape)"
+    if not row["variant"]:
+        return "**the escape, as adopted**"
+    return ", ".join(
+        f"`{k}` off" if v >= OFF else f"`{k}={v:g}`" for k, v in row["variant"].items()
+    )
+
+
+def table(path: Path) -> str:
+    """The markdown table of a screen's JSON lines: success per seed (%), one row per
+    variant, seeds in the order first met (a variant and seed recorded twice: the last)."""
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    cells: dict[str, dict[int, dict[str, Any]]] = {}
+    for row in rows:
+        cells.setdefault(label(row), {})[row["seed"]] = row
+    seeds = list(dict.fromkeys(row["seed"] for row in rows))
+    lines = [
+        f"| variant | U trap, seeds {', '.join(map(str, seeds))} | held-out maps | "
+        "the paper's protocol |",
+        "|---|---|---|---|",
+    ]
+    for name, by_seed in cells.items():
+        parts = [
+            " / ".join(f"{100 * by_seed[s][key]:.0f}" if s in by_seed else "-" for s in seeds)
+            for key in ("u", "maps", "protocol")
+        ]
+        lines.append(f"| {name} | " + " | ".join(parts) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0,1,2,3", help="comma-separated training seeds")
@@ -81,7 +117,11 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=300_000)
     parser.add_argument("--models", type=Path, default=Path("benchmarks/results/screens/models"))
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/screens/escape.jsonl"))
+    parser.add_argument("--table", action="store_true", help="print --out as a table")
     args = parser.parse_args()
+    if args.table:
+        print(table(args.out))
+        return
     warnings.filterwarnings("ignore", message=".*is out of date.*")
     defaults = {name: getattr(commitment, name) for name in CONSTANTS}
     for variant in args.variants:
