@@ -59,16 +59,15 @@ from facl_nav.envs.tasks import FRONT_GROUP_NAMES, GOAL_OBSERVATION_NAMES, SONAR
 #: The front distance (m) under which the committed readout holds its turn's direction.
 COMMIT_FRONT_M = 0.4
 
-# The escape (module docstring). Screened on the fused v1 models of seeds 0-5 (300,000 steps,
-# benchmarks/screens/escape_screen.py, benchmarks/RESULTS.md "the concave trap"): the U
-# trap from 0-1 % to 91-100 %, the 100 held-out maps 3.5 points lower on average (detours
-# along walls the robot did not need to follow). A leave margin of 0 or 0.1 m fails the U
-# (inside it some points are nearer the goal than the hit); without the give-up the maps
-# lose 2 more points (escapes along the room's walls, the long way round); without the
-# front condition the paper's protocol falls from 93-100 % to 30-50 % on seeds 4, 7 and 9
-# (an escape started at a corner the commitment alone passes); with the goal within 5-15
-# deg instead of 30 the U falls to 2-92 %. Any side bearing from 25 deg reads the same
-# (the fused bearing sets peak at +-25 deg).
+# The escape (module docstring). Screened on the fused v1 models of seeds 0-3, the front
+# condition also on seeds 4, 7 and 9 (benchmarks/screens/escape_screen.py; benchmarks/
+# RESULTS.md, "the concave trap"): the U trap from 0-1 % to 98-100 %, the held-out maps 3
+# points lower (walls followed that the commitment would have passed). Without the front
+# condition the paper's protocol falls to 23-54 % on seeds 4, 7 and 9 (an escape started at
+# a corner the commitment passes); without the give-up the maps lose up to 4 more points;
+# a leave margin of 0.1 m ends the escape inside the U (0-1 %); with the goal within 10 deg
+# instead of 30 the U falls to 17-100 %. Any side bearing from 25 deg reads the same (the
+# fused bearing sets peak at +-25 deg).
 #: An escape starts only if both front groups read under this (m) ...
 ESCAPE_FRONT_M = 0.5
 #: ... and the goal lies within this bearing of the heading (deg).

@@ -264,8 +264,9 @@ _V1_CHANGES: dict[str, dict[str, Any]] = {
     # The consensus readout lifts the maps less (87.5 %, 10 seeds) and breaks the protocol
     # (two seeds at 0 %: it chatters between opposite turns): in no preset.
     # The escape readout (the commitment with a Bug-like escape from concave obstacles,
-    # agents/commitment.py) leaves the U trap: 91-100 % of 100 starts on seeds 0-5 against
-    # 0-1 % with the commitment alone, for 3.5 points of the maps (benchmarks/RESULTS.md).
+    # agents/commitment.py), 10 seeds: the U trap 100 % median [91-100] against 0 % with the
+    # commitment alone, the held-out maps 91.5 % against 95.0 %, the paper's protocol 100 %
+    # median either way (benchmarks/RESULTS.md, "the concave trap").
     "fused": {"greedy_readout": "escape"},
 }
 #: Parameters per (behaviour, task version). Goal seeking and fusion are the paper's
