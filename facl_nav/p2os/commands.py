@@ -620,7 +620,7 @@ def _episode(env: Any, model: Any, episode: int, args: argparse.Namespace) -> di
     obs, info = env.reset()
     total, steps = 0.0, 0
     terminated = truncated = False
-    state = None  # the policy's state (FACL's committed readout: the turn it holds)
+    state = None  # the policy's state (FACL's committed and escape readouts hold a turn)
     while not (terminated or truncated):
         action, state = model.predict(
             obs,
