@@ -84,14 +84,28 @@ def test_facl_predict_holds_the_turn_across_calls_and_forgets_it_at_an_episode_s
             agent.predict(obs, state=bad, deterministic=True)
 
 
-def test_without_front_sonars_the_committed_readout_is_the_weighted_sum() -> None:
-    env_id = "facl_nav/GoalSeeking-v1"
-    agent = FACL(gym.make(env_id), seed=2, greedy_readout="committed").learn(500)
-    weighted = FACL(gym.make(env_id), seed=2, greedy_readout="weighted").learn(500)
-    obs = np.stack([gym.make(env_id).reset(seed=k)[0] for k in range(5)])
+@pytest.mark.parametrize(
+    ("env_id", "readout", "same_as", "seed", "steps", "episodes"),
+    [
+        # no sonar groups: the committed readout is the weighted sum (and keeps no state)
+        ("facl_nav/GoalSeeking-v1", "committed", "weighted", 2, 500, 5),
+        # no goal: the escape readout is the committed one
+        ("facl_nav/ObstacleAvoidance-v1", "escape", "committed", 1, 300, 4),
+    ],
+)
+def test_a_readout_without_what_it_needs_is_the_simpler_one(
+    env_id: str, readout: str, same_as: str, seed: int, steps: int, episodes: int
+) -> None:
+    agent = FACL(gym.make(env_id), seed=seed, greedy_readout=readout).learn(steps)
+    simpler = FACL(gym.make(env_id), seed=seed, greedy_readout=same_as).learn(steps)
+    obs = np.stack([gym.make(env_id).reset(seed=k)[0] for k in range(episodes)])
     a, state = agent.predict(obs, deterministic=True)
-    np.testing.assert_array_equal(a, weighted.predict(obs, deterministic=True)[0])
-    assert state is None
+    b, simpler_state = simpler.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(a, b)
+    if same_as == "weighted":
+        assert state is None
+    else:
+        np.testing.assert_array_equal(state, simpler_state)
 
 
 def test_the_readout_and_its_distance_are_parameters_a_saved_model_keeps(tmp_path) -> None:
@@ -138,12 +152,3 @@ def test_the_evaluation_carries_a_policy_state_row_by_row_to_the_episodes_end() 
     # a second evaluation with the same policy starts afresh
     run_episodes(envs[:1], policy, [100000], True)
     assert agent.calls[longest] == (1, [True])
-
-
-def test_the_v1_presets_read_avoidance_committed_and_the_fusion_with_the_escape() -> None:
-    from facl_nav.agents.facl import preset
-
-    avoid = preset("obstacle_avoidance", 1)
-    assert (avoid.greedy_readout, avoid.commit_front_m) == ("committed", 0.45)
-    assert preset("fused", 1).greedy_readout == "escape"
-    assert preset("obstacle_avoidance", 0).greedy_readout == "weighted"  # v0: the paper's

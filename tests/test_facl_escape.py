@@ -17,7 +17,7 @@ from facl_nav.agents.commitment import (
     escape_goes_on,
     escape_starts,
 )
-from facl_nav.agents.facl import FACL, preset
+from facl_nav.agents.facl import FACL
 
 FUSED = "facl_nav/FusedNavigation-v1"
 
@@ -59,7 +59,6 @@ def _agents() -> tuple[FACL, FACL]:
 
 def test_facl_predict_escapes_along_the_obstacle_and_ends_the_escape_past_it() -> None:
     agent, weighted = _agents()
-    assert preset("fused", 1).greedy_readout == "escape"
     # the front closes with the goal 10 deg left, 3 m away: an escape starts
     obs = _obs(0.3, math.radians(10), 3.0)
     action, state = agent.predict(obs[None], deterministic=True)
@@ -113,14 +112,3 @@ def test_the_escape_readouts_state_is_refused_in_any_other_shape() -> None:
                 [[0, 0, np.nan]] * 2, "kept"):  # fmt: skip
         with pytest.raises(ValueError, match="escape readout's state .* three numbers"):
             agent.predict(obs, state=bad, deterministic=True)
-
-
-def test_without_a_goal_the_escape_readout_is_the_committed_one() -> None:
-    env_id = "facl_nav/ObstacleAvoidance-v1"
-    agent = FACL(gym.make(env_id), seed=1, greedy_readout="escape").learn(300)
-    committed = FACL(gym.make(env_id), seed=1, greedy_readout="committed").learn(300)
-    obs = np.stack([gym.make(env_id).reset(seed=k)[0] for k in range(4)])
-    a, state = agent.predict(obs, deterministic=True)
-    b, c_state = committed.predict(obs, deterministic=True)
-    np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(state, c_state)

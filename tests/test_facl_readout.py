@@ -75,7 +75,10 @@ def test_greedy_readout_is_a_parameter_that_predict_follows_and_a_model_keeps(tm
         FACLParams(greedy_readout="vote")
 
 
-def test_the_v0_presets_and_goal_seeking_read_the_greedy_policy_as_the_paper() -> None:
+def test_each_preset_reads_the_greedy_policy_its_own_way() -> None:
+    """v0 and goal seeking: the paper's (4); avoidance v1: the commitment under 0.45 m;
+    fusion v1: the escape (each measured, benchmarks/RESULTS.md)."""
+    assert FACL(gym.make("facl_nav/ObstacleAvoidance-v1")).params.commit_front_m == 0.45
     for env_id, readout in (
         ("facl_nav/FusedNavigation-v1", "escape"),
         ("facl_nav/FusedNavigation-v0", "weighted"),

@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -153,12 +154,17 @@ class Commitment:
     """Where the committed readout reads the front and the goal (bearing, distance) in an
     observation, and its two turn rates (deg/s): the smallest and largest candidate."""
 
-    front: tuple[int, int]
     groups: tuple[int, int, int, int]
     goal_angle: int | None
     goal_distance: int | None
     min_turn_deg_s: float
     max_turn_deg_s: float
+
+    @cached_property
+    def front(self) -> tuple[int, int]:
+        """Where the two front groups (:data:`FRONT_GROUP_NAMES`) are in an observation."""
+        a, b = (self.groups[SONAR_GROUP_NAMES.index(n)] for n in FRONT_GROUP_NAMES)
+        return a, b
 
     @classmethod
     def of(cls, names: tuple[str, ...], rotations: tuple[float, ...]) -> Commitment | None:
@@ -169,7 +175,6 @@ class Commitment:
         turns = [abs(r) for r in rotations if r != 0.0]
         angle, distance = GOAL_OBSERVATION_NAMES
         return cls(
-            front=(names.index(FRONT_GROUP_NAMES[0]), names.index(FRONT_GROUP_NAMES[1])),
             groups=tuple(names.index(n) for n in SONAR_GROUP_NAMES),  # type: ignore[arg-type]
             goal_angle=names.index(angle) if angle in names else None,
             goal_distance=names.index(distance) if distance in names else None,
@@ -229,21 +234,22 @@ class Commitment:
         return seen
 
     def escape_turn(
-        self, row: np.ndarray, rot: float, state: np.ndarray, commit_front_m: float
+        self,
+        row: np.ndarray,
+        seen: np.ndarray,
+        rot: float,
+        state: np.ndarray,
+        commit_front_m: float,
     ) -> float:
-        """The escape's second half: the commitment's turn (:meth:`turn`) on the row the
-        rules read, and the start of an escape (``state`` updated in place); ``row`` is the
-        real observation. Returns the rotation to execute (deg/s)."""
+        """The escape's second half: the commitment's turn (:meth:`turn`) on ``seen``, the
+        row the rules read (:meth:`escape_row`), then the start of an escape, judged on
+        ``row``, the real observation (``state`` updated in place). Returns the rotation to
+        execute (deg/s)."""
         assert self.goal_angle is not None and self.goal_distance is not None
-        escaping = state[1] != 0.0
-        seen_angle = escape_bearing(state[1]) if escaping else float(row[self.goal_angle])
-        fronts = (float(row[self.front[0]]), float(row[self.front[1]]))
         before = state[0]
-        rot, state[0] = committed_turn(
-            rot, min(fronts), seen_angle, before, commit_front_m, self.min_turn_deg_s,
-            self.max_turn_deg_s,
-        )  # fmt: skip
-        if not escaping and escape_starts(before, state[0], fronts, float(row[self.goal_angle])):
+        rot, state[0] = self.turn(seen, rot, before, commit_front_m)
+        fronts = (float(row[self.front[0]]), float(row[self.front[1]]))
+        if state[1] == 0.0 and escape_starts(before, state[0], fronts, float(row[self.goal_angle])):
             state[1], state[2] = state[0], float(row[self.goal_distance])
         return rot
 

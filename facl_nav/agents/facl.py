@@ -1176,15 +1176,14 @@ class FACL:
         consensus = deterministic and self.params.greedy_readout == "consensus"
         readout = self.params.greedy_readout
         commit = self._commitment if readout in ("committed", "escape") else None
-        escape = readout == "escape" and commit is not None and commit.goal_angle is not None
         committed = deterministic and commit is not None
+        # the escape needs a goal; without one the escape readout is the committed one
+        escaping = committed and readout == "escape" and commit.goal_angle is not None
         if committed:
-            state = commit.start(state, episode_start, len(batch), escape)
+            state = commit.start(state, episode_start, len(batch), escaping)
         for k, row in enumerate(batch):
-            real = row
-            if committed and escape:
-                row = commit.escape_row(real, state[k])
-            x = row[self.obs_index]
+            seen = commit.escape_row(row, state[k]) if escaping else row
+            x = seen[self.obs_index]
             if consensus:
                 nb_consensus(
                     x, f.peaks_flat, f.offsets, f.strides, a.q, rules, phi, self.actions, out
@@ -1199,8 +1198,8 @@ class FACL:
                 x, f.peaks_flat, f.offsets, f.strides, a.q, a.counts, rules, phi, elected,
                 out, psi, self.params.s_p, self._rho_tab, self.actions, bool(deterministic),
             )  # fmt: skip
-            if committed and escape:
-                out[0] = commit.escape_turn(real, out[0], state[k], self.params.commit_front_m)
+            if escaping:
+                out[0] = commit.escape_turn(row, seen, out[0], state[k], self.params.commit_front_m)
             elif committed:
                 out[0], state[k] = commit.turn(row, out[0], state[k], self.params.commit_front_m)
             actions[k] = self._to_action(out)
