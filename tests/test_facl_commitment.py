@@ -32,11 +32,13 @@ def test_a_closing_front_takes_the_readouts_turn_or_else_the_goals_side() -> Non
     assert _turn(0.0, 0.3, 0.2, 0.0) == (20.0, 1.0)
     assert _turn(0.0, 0.3, 0.0, 0.0) == (20.0, 1.0)  # a tie: left
     assert _turn(0.0, 0.3, None, 0.0) == (20.0, 1.0)  # no goal, no sides: left
-    # no goal: away from the nearer side (right, left readings in m); left on a tie
+    # no goal: away from the nearer side (right, left readings in m), whatever the rules
+    # elect; left on a tie
     assert committed_turn(0.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.5, 0.9)) == (20.0, 1.0)
     assert committed_turn(5.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.9, 0.5)) == (-20.0, -1.0)
     assert committed_turn(0.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.7, 0.7)) == (20.0, 1.0)
-    assert committed_turn(10.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.9, 0.5)) == (20.0, 1.0)
+    assert committed_turn(10.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.9, 0.5)) == (-20.0, -1.0)
+    assert committed_turn(-20.0, 0.3, None, 0.0, 0.4, 10.0, 20.0, (0.5, 0.9)) == (20.0, 1.0)
 
 
 def test_a_closed_front_keeps_the_held_turn_whatever_the_rules_elect() -> None:

@@ -10,10 +10,17 @@ of one number per episode (``direction``: -1 right, +1 left, 0 none):
   the readout's own, and no direction is held;
 * when the front closes (under ``commit_front_m``), a direction is taken once: the
   readout's turn if it is at least ``min_turn_deg_s`` (the smallest candidate turn),
-  else the goal's side, or on a task without goal away from the nearer side (the nearer
-  of each side's two sonar groups, as the avoidance reward compares them); left on a tie;
+  else the goal's side; on a task without goal, away from the nearer side whatever the
+  rules elect (the nearer of each side's two sonar groups: the turn the avoidance reward
+  of section 4.2 pays +1 for); left on a tie;
 * while it stays closed, the robot turns that way at ``max_turn_deg_s`` (the largest
   candidate turn), whatever the rules elect, until the front opens.
+
+Without a goal the rules are not asked for the direction: in the tight corner
+(``scenarios.py``) one avoidance seed in ten elected, at the pocket's mouth, a turn
+towards the bar's tip, and the held turn took the robot back into the pocket, every time
+round; away from the nearer side, 10 of 10 seeds leave it (benchmarks/RESULTS.md,
+"obstacle avoidance").
 
 With the fusion's frontal law (0 mm/s at 0.25 m, 350 mm/s from 1 m) the default 0.4 m is
 where the law slows the robot to 70 mm/s, and the near peak of the fused front sets.
@@ -112,12 +119,12 @@ def committed_turn(
     if front_m >= commit_front_m:
         return rot_deg_s, 0.0
     if direction == 0.0:
-        if abs(rot_deg_s) >= min_turn_deg_s:
-            direction = math.copysign(1.0, rot_deg_s)
-        elif goal_angle_rad is not None:
-            direction = -1.0 if goal_angle_rad < 0.0 else 1.0
-        else:
+        if goal_angle_rad is None:  # the turn the avoidance reward (section 4.2) pays
             direction = -1.0 if sides_m is not None and sides_m[1] < sides_m[0] else 1.0
+        elif abs(rot_deg_s) >= min_turn_deg_s:
+            direction = math.copysign(1.0, rot_deg_s)
+        else:
+            direction = -1.0 if goal_angle_rad < 0.0 else 1.0
     return direction * max_turn_deg_s, direction
 
 
