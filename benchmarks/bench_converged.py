@@ -185,11 +185,12 @@ def record(out: Path) -> None:
 
 
 def place_at_top(text: str, section: str) -> str:
-    """``text`` with its converged section (if any) removed and ``section`` put after the
-    first heading and its opening paragraph."""
+    """``text`` with its converged section replaced by ``section`` where it stands (the
+    notes after it stay after it), or, without one, ``section`` put after the first
+    heading and its opening paragraph."""
     if START in text and END in text:
         start, end = text.index(START), text.index(END) + len(END)
-        text = text[:start].rstrip("\n") + "\n\n" + text[end:].lstrip("\n")
+        return text[:start] + section + text[end:]
     head, sep, rest = text.partition("\n## ")
     return head.rstrip("\n") + "\n\n" + section + "\n" + (sep + rest if sep else "\n")
 

@@ -139,10 +139,14 @@ def test_bench_converged_puts_the_competence_tables_at_the_top(
     results.write_text("# Recorded results\n\nIntro.\n\n## Issue 12\n\nkept\n")
     monkeypatch.setattr(bc, "RESULTS", results)
     bc.record(out)
-    bc.record(out)  # idempotent
+    notes = "\n\n### Reading the tables\n\nnotes\n"
+    text = results.read_text()
+    results.write_text(text.replace(bc.END, bc.END + notes))  # hand-written, after the section
+    bc.record(out)  # idempotent, and the notes stay where they were
     text = results.read_text()
     assert text.startswith("# Recorded results\n\nIntro.\n\n" + bc.START)
     assert text.count(bc.START) == 1 and text.index(bc.END) < text.index("## Issue 12")
+    assert bc.END + notes in text and text.count("### Reading the tables") == 1
     assert text.endswith("## Issue 12\n\nkept\n")
     assert "### v1 (" in text and "| env | agent | seeds |" in text
     assert "### v0: not recorded yet" in text and "`abcdef1234`" in text
