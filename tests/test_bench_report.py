@@ -1,4 +1,4 @@
-"""The report of a sweep and the RESULTS.md section written by benchmarks/bench_compare.py."""
+"""The report of a sweep and the RESULTS.md section written by benchmarks/bench_converged.py."""
 
 from __future__ import annotations
 
@@ -79,48 +79,6 @@ def _load_script(name: str) -> Any:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
-
-
-def test_bench_compare_record_writes_only_its_section(
-    sweep: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    from facl_nav.bench.benchmark import write_outputs
-
-    specs, records = sweep
-    out = tmp_path / "out"
-    write_outputs(out, specs, records, extra={"command": "facl-nav bench ..."}, reps=200)
-    bc = _load_script("bench_compare")
-    results = tmp_path / "RESULTS.md"
-    results.write_text("# Recorded results\n\n## Someone else's section\n\nkept\n")
-    monkeypatch.setattr(bc, "RESULTS", results)
-    monkeypatch.setattr(bc, "PLOTS_DIR", tmp_path / "results" / "bench_compare")
-    (tmp_path / "notes.md").write_text("Hand-written reading.\n")
-    monkeypatch.setattr(bc, "NOTES", tmp_path / "notes.md")
-    bc.record(str(out))
-    bc.record(str(out))  # idempotent: the section is replaced, not appended twice
-    text = results.read_text()
-    assert text.startswith("# Recorded results\n\n## Someone else's section\n\nkept\n")
-    assert text.count(bc.START) == 1 and text.count(bc.END) == 1
-    assert "## FACL against PPO and DQN (facl-nav bench)" in text
-    assert text.count("Hand-written reading.") == 1
-    assert "### facl_nav/GoalSeeking-v0" in text
-    assert "](results/bench_compare/curves_steps.png)" in text
-    assert (tmp_path / "results" / "bench_compare" / "curves_steps.png").exists()
-    assert "--out {out}" in bc.COMMAND
-
-
-def test_bench_compare_section_replacement() -> None:
-    bc = _load_script("bench_compare")
-    new = f"{bc.START}\n{bc.HEADING}\n\nnew\n{bc.END}"
-    other = "# Recorded results\n\n## Other\n\nkept\n"
-    assert bc.replace_section(other, new) == other + "\n" + new + "\n"
-    old = f"{bc.START}\n{bc.HEADING}\n\nold\n{bc.END}"
-    # An old copy in the middle is removed and the section goes to the end.
-    text = f"# R\n\n{old}\n\n## Later\n\ntext\n"
-    assert bc.replace_section(text, new) == f"# R\n\n## Later\n\ntext\n\n{new}\n"
-    # A copy whose start marker an edit elsewhere removed is found by its heading.
-    lost = f"# R\n\n{bc.HEADING}\n\nold\n{bc.END}\n\n{old}\n"
-    assert bc.replace_section(lost, new) == f"# R\n\n{new}\n"
 
 
 def test_bench_converged_puts_the_competence_tables_at_the_top(
