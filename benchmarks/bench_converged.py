@@ -19,8 +19,8 @@ the runs (``OUT/<version>/report.md``, plots in ``OUT/<version>/``), rebuilt fro
 records on disk, so that a recording still under way gives a partial report.
 
 Budgets (issue 8): PPO and FACL 1,000,000 env steps, DQN 300,000 (A2C and SAC are left
-out: the budget of the machine, about 4 hours of its 2 cores, goes to the agents the
-project compares). The rule is evaluated once (it learns nothing). 20 evaluations per run,
+out: the budget of the machine, planned at about 4 hours of its 2 cores, goes to the agents
+the project compares; ``record`` writes what the recording cost, in core-hours). The rule is evaluated once (it learns nothing). 20 evaluations per run,
 log-spaced from budget/100 to the budget, of 20 held-out episodes (seeds 100000-100019),
 the last one of 50 (100000-100049). Seeds: on v1, FACL and the rule 10, PPO and DQN 5; on
 v0, FACL and the rule 5, PPO and DQN 3. One worker per run (2 at a time on the 2 cores),
@@ -156,6 +156,7 @@ def record(out: Path) -> None:
             parts += ["", f"### {version}: not recorded yet"]
             continue
         runs = summary["runs"]
+        cost = recording_cost(out / version / "runs")
         parts += [
             "",
             f"### {version} ({runs['ok']} of {runs['total']} runs"
@@ -168,6 +169,14 @@ def record(out: Path) -> None:
             f"Report and plots: [results/converged/{version}/report.md]"
             f"(results/converged/{version}/report.md).",
         ]
+        if cost:
+            parts += [
+                "",
+                "Cost of the recording (each run's duration, training and evaluations, "
+                f"summed): {sum(cost.values()) / 3600:.1f} core-hours; "
+                + ", ".join(f"{agent} {sec / 3600:.2f}" for agent, sec in cost.items())
+                + ".",
+            ]
     chunks = _recording_log(out)
     if chunks:
         commits = sorted({c["hardware"].get("facl_nav_commit") or "?" for c in chunks})
@@ -182,6 +191,17 @@ def record(out: Path) -> None:
     text = RESULTS.read_text(encoding="utf-8")
     RESULTS.write_text(place_at_top(text, section), encoding="utf-8")
     print(f"wrote the converged section of {RESULTS}")
+
+
+def recording_cost(runs: Path) -> dict[str, float]:
+    """Seconds of one core per agent, the ``duration_s`` of the run records in ``runs``
+    summed, most expensive first."""
+    cost: dict[str, float] = {}
+    for path in sorted(runs.glob("*.json")):
+        record = json.loads(path.read_text(encoding="utf-8"))
+        agent = record["spec"]["agent"]
+        cost[agent] = cost.get(agent, 0.0) + float(record.get("duration_s") or 0.0)
+    return dict(sorted(cost.items(), key=lambda item: -item[1]))
 
 
 def place_at_top(text: str, section: str) -> str:

@@ -50,7 +50,7 @@ DIRECTIONS = ("nearer", "rules")
 
 def trained(seed: int, models: Path, steps: int) -> FACL:
     """The avoidance v1 model of ``seed``: loaded from ``models``, else learned and kept."""
-    path = models / f"avoid_v1_seed{seed}_{steps}.zip"
+    path = models / f"avoid_v1_seed{seed}_{steps}.npz"
     if path.exists():
         return FACL.load(path)
     agent = FACL(gym.make(ENV_ID), seed=seed).learn(steps)

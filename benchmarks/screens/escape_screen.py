@@ -54,7 +54,7 @@ CONSTANTS = (
 
 def trained(seed: int, models: Path, steps: int, scenario: str = "random") -> FACL:
     """The fused v1 model of ``seed`` on ``scenario``: loaded from ``models``, else learned."""
-    path = models / f"fused_v1_{scenario}_seed{seed}_{steps}.zip"
+    path = models / f"fused_v1_{scenario}_seed{seed}_{steps}.npz"
     if path.exists():
         return FACL.load(path)
     agent = FACL(gym.make(ENV_ID, scenario=scenario), seed=seed).learn(steps)
