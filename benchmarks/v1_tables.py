@@ -30,6 +30,10 @@ ABLATIONS = {
     "fused_no_success": ("fused", "`success_reward=0`"),
     "fused_no_collision": ("fused", "`collision_reward=0`"),
     "fused_no_min_turn": ("fused", "`min_turn_deg_s=0`"),
+    "fused_no_min_turn_no_goal_first": (
+        "fused",
+        "`min_turn_deg_s=0` and `goal_first=False` together (the two that pay least alone)",
+    ),
     "fused_paper_fronts": ("fused", "fused fronts at the v0 peaks 0.5 / 1.8 m (FACL preset)"),
     "fused_paper_bearing": ("fused", "fused bearing sets at the v0 peaks +-45 deg (FACL preset)"),
     "fused_paper_sides": (
@@ -51,6 +55,10 @@ ABLATIONS = {
     "avoid_no_min_turn": ("avoid", "`min_turn_deg_s=0`"),
     "avoid_no_escape": ("avoid", "`escape_speed_mm_s=None`"),
     "avoid_no_collision": ("avoid", "`collision_reward=0`"),
+    "avoid_paper_reward": (
+        "avoid",
+        "the paper's reward: the three departures above off together (FACL preset kept)",
+    ),
     "avoid_weighted_readout": (
         "avoid",
         'the paper\'s greedy readout, the weighted sum (4) (`greedy_readout="weighted"`, FACL '

@@ -251,11 +251,12 @@ _V1_CHANGES: dict[str, dict[str, Any]] = {
     # s_p 0.1 -> 0.3: on the v1 reward the paper's s_p leaves the worst of 10 seeds at 93 %,
     # 0.3 brings all 10 to 100 % (20,000 steps, 100 held-out episodes each).
     "goal_seeking": {"s_p": 0.3},
-    # The committed readout on avoidance, its direction away from the nearer side where the
-    # rules turn less than 10 deg/s (agents/commitment.py), 10 seeds: with the front closed
-    # under 0.45 m, 99.0 % of 1,000-step episodes collision-free, the tight corner left by
-    # 9 of 10 seeds, the U by 10 (the weighted sum (4): 98.5 %, 9, 10). Under 0.4 m: 98.0 %,
-    # 10, 10; under 0.5 m: 100 %, 8, 10 (benchmarks/RESULTS.md, "obstacle avoidance").
+    # The committed readout on avoidance, its direction always away from the nearer side
+    # (agents/commitment.py), 10 seeds: with the front closed under 0.45 m, 99.0 % of
+    # 1,000-step episodes collision-free, the tight corner left by 10 of 10 seeds, the U by
+    # 10 (the weighted sum (4): 98.5 %, 9, 10; the rules' turn first: 99.0 %, 9, 10). Under
+    # 0.4 m: 98.0 %, 10, 10; under 0.5 m: 100 %, 8, 10 (benchmarks/RESULTS.md, "obstacle
+    # avoidance"; benchmarks/screens/avoid_commit_screen.py).
     "obstacle_avoidance": {"greedy_readout": "committed", "commit_front_m": 0.45},
     # The committed readout (module docstring): the weighted sum (4) held the robot still
     # in front of obstacles on 13 of seed 0's 21 failures. With the turn held while the
