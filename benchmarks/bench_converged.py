@@ -20,9 +20,10 @@ records on disk, so that a recording still under way gives a partial report.
 
 Budgets (issue 8): PPO and FACL 1,000,000 env steps, DQN 300,000 (A2C and SAC are left
 out: the budget of the machine, planned at about 4 hours of its 2 cores, goes to the agents
-the project compares; ``record`` writes what the recording cost, in core-hours). The rule is evaluated once (it learns nothing). 20 evaluations per run,
-log-spaced from budget/100 to the budget, of 20 held-out episodes (seeds 100000-100019),
-the last one of 50 (100000-100049). Seeds: on v1, FACL and the rule 10, PPO and DQN 5; on
+the project compares; ``record`` writes what the recording cost, in core-hours). The
+rule is evaluated once (it learns nothing). 20 evaluations per run, log-spaced from
+budget/100 to the budget, of 20 held-out episodes (seeds 100000-100019), the last one of 50
+(100000-100049). Seeds: on v1, FACL and the rule 10, PPO and DQN 5; on
 v0, FACL and the rule 5, PPO and DQN 3. One worker per run (2 at a time on the 2 cores),
 one torch thread per run. Wall time is training time only, measured in the run's process
 (``time.perf_counter``, the evaluations subtracted).

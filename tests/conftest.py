@@ -32,8 +32,13 @@ else:
 
 @pytest.fixture(autouse=True)
 def signal_dispositions() -> Iterator[None]:
-    """Every test leaves the process's signal handlers and the interrupt state as found."""
+    """Every test starts from Python's own SIGINT, SIGQUIT and SIGTERM handlers, whatever
+    the runner inherited (a shell's background job starts with SIGINT and SIGQUIT ignored),
+    and leaves the process's handlers and the interrupt state as found."""
     before = {s: signal.getsignal(s) for s in interrupts.SAFETY_SIGNALS}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     yield
     interrupts.reset()
     for s, h in before.items():
