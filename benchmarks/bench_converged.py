@@ -106,9 +106,10 @@ def run(out: Path, versions: list[str]) -> int:
     return code
 
 
-def summarize_runs(out: Path, version: str) -> dict | None:
+def summarize_runs(out: Path, version: str) -> tuple[dict | None, list[dict]]:
     """Write ``OUT/<version>``'s summary.json, report.md and plots from the run records
-    on disk (finished or not: a partial sweep gives a partial summary); None if no run."""
+    on disk (finished or not: a partial sweep gives a partial summary); the summary (None
+    if no run) and the records it was built from."""
     from facl_nav.bench.benchmark import write_outputs
     from facl_nav.bench.commands import budgets_and_seeds
     from facl_nav.bench.sweep import load_records, plan_runs
@@ -124,14 +125,14 @@ def summarize_runs(out: Path, version: str) -> dict | None:
     )  # fmt: skip
     records, _ = load_records(out / version, specs)
     if not records:
-        return None
+        return None, []
     config = {"envs": args.env, "agents": args.agents, "seeds": seeds, "steps": steps,
               "eval_points": args.eval_points, "eval_spacing": args.eval_spacing,
               "eval_episodes": args.eval_episodes, "final_episodes": args.final_episodes,
               "workers": args.workers, "torch_threads": args.torch_threads}  # fmt: skip
     extra = {"command": command.replace(str(out), "benchmarks/results/converged"),
              "config": config}  # fmt: skip
-    return write_outputs(out / version, specs, records, extra=extra)
+    return write_outputs(out / version, specs, records, extra=extra), list(records.values())
 
 
 def record(out: Path) -> None:
@@ -147,8 +148,9 @@ def record(out: Path) -> None:
     parts += ["", METHOD]
     for version in COMMANDS:
         summary_path = out / version / "summary.json"
+        records: list[dict] = []
         if (out / version / "runs").exists():  # rebuilt from the runs, finished or not
-            summary = summarize_runs(out, version)
+            summary, records = summarize_runs(out, version)
         elif summary_path.exists():
             summary = json.loads(summary_path.read_text(encoding="utf-8"))
         else:
@@ -157,7 +159,7 @@ def record(out: Path) -> None:
             parts += ["", f"### {version}: not recorded yet"]
             continue
         runs = summary["runs"]
-        cost = recording_cost(out / version / "runs")
+        cost = recording_cost(records)
         parts += [
             "",
             f"### {version} ({runs['ok']} of {runs['total']} runs"
@@ -194,12 +196,11 @@ def record(out: Path) -> None:
     print(f"wrote the converged section of {RESULTS}")
 
 
-def recording_cost(runs: Path) -> dict[str, float]:
-    """Seconds of one core per agent, the ``duration_s`` of the run records in ``runs``
-    summed, most expensive first."""
+def recording_cost(records: list[dict]) -> dict[str, float]:
+    """Seconds of one core per agent, the ``duration_s`` of the run records summed, most
+    expensive first."""
     cost: dict[str, float] = {}
-    for path in sorted(runs.glob("*.json")):
-        record = json.loads(path.read_text(encoding="utf-8"))
+    for record in records:
         agent = record["spec"]["agent"]
         cost[agent] = cost.get(agent, 0.0) + float(record.get("duration_s") or 0.0)
     return dict(sorted(cost.items(), key=lambda item: -item[1]))

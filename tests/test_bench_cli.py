@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from facl_nav.agents.baselines import action_type, describe_hyperparameters, hyperparameters
-from facl_nav.agents.facl import preset
+from facl_nav.agents.facl import FACLParams, preset
 from facl_nav.bench.commands import BENCH_ENV_IDS, ENV_GROUPS
 from facl_nav.cli import build_parser, main
 
@@ -108,8 +108,10 @@ def test_bench_on_a_v1_id_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     facl = records["facl"]
     assert facl["env_kwargs"]["action_type"] == "continuous"
     v1_preset = json.loads(json.dumps(asdict(preset("obstacle_avoidance", 1))))
-    assert (v1_preset["greedy_readout"], v1_preset["commit_front_m"]) == ("committed", 0.45)
-    assert facl["identity"]["agent_params"]["params"] == v1_preset  # off their defaults: kept
+    defaults = FACLParams()  # the preset's readout is off the paper's: the identity keeps it
+    assert v1_preset["greedy_readout"] != defaults.greedy_readout
+    assert v1_preset["commit_front_m"] != defaults.commit_front_m
+    assert facl["identity"]["agent_params"]["params"] == v1_preset
     summary = json.loads((out / "summary.json").read_text())
     assert summary["env_ids"] == [env_id]
     assert summary["final"][env_id]["ppo"]["spl"]["point"] is None  # no goal in avoidance

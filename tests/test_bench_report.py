@@ -92,14 +92,11 @@ def test_bench_converged_puts_the_competence_tables_at_the_top(
     (out / "recording.json").write_text(
         json.dumps([{"hardware": {"facl_nav_commit": "abcdef1234567", "cpu_count": 2}}])
     )
-    runs = out / "v0" / "runs"  # two finished run records of 30 and 90 min
-    runs.mkdir(parents=True)
-    for seed, minutes in ((0, 30), (1, 90)):
-        spec = RunSpec(GOAL, "ppo", seed, steps=20, eval_every=10, eval_episodes=2)
-        (runs / f"{spec.run_id}.json").write_text(
-            json.dumps({**_record(spec, [1.0], [1.0]), "duration_s": 60.0 * minutes})
-        )
     bc = _load_script("bench_converged")
+    runs = [  # two finished run records of 30 and 90 min
+        {**_record(RunSpec(GOAL, "ppo", seed, 20, 10, 2), [1.0], [1.0]), "duration_s": 60.0 * m}
+        for seed, m in ((0, 30), (1, 90))
+    ]
     assert bc.recording_cost(runs) == {"ppo": 7200.0}
     results = tmp_path / "RESULTS.md"
     results.write_text("# Recorded results\n\nIntro.\n\n## Issue 12\n\nkept\n")

@@ -41,6 +41,8 @@ from facl_nav.agents.facl import FACL
 from facl_nav.evaluation import EVAL_SEED_BASE, batch_policy, evaluate_env_id
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from escape_screen import MODELS, trained  # noqa: E402
 from learn_facl import DEFAULT_STEPS, _escaped  # noqa: E402
 
 ENV_ID = "facl_nav/ObstacleAvoidance-v1"
@@ -48,35 +50,30 @@ TRAPS = ("tight_corner", "u_dead_end")
 DIRECTIONS = ("nearer", "rules")
 
 
-def trained(seed: int, models: Path, steps: int) -> FACL:
-    """The avoidance v1 model of ``seed``: loaded from ``models``, else learned and kept."""
-    path = models / f"avoid_v1_seed{seed}_{steps}.npz"
-    if path.exists():
-        return FACL.load(path)
-    agent = FACL(gym.make(ENV_ID), seed=seed).learn(steps)
-    models.mkdir(parents=True, exist_ok=True)
-    agent.save(path)
-    return agent
-
-
 @contextmanager
 def direction_rule(direction: str) -> Iterator[None]:
-    """Read the commitment with ``direction`` (module docstring) inside the block."""
+    """Inside the block the commitment takes its direction by ``direction`` on every task:
+    ``"nearer"``, away from the nearer side (:func:`facl_nav.envs.tasks.side_distances`);
+    ``"rules"``, the rules' turn where it is at least the smallest candidate turn, else as
+    the module does (the goal's side; without goal, away from the nearer side)."""
     if direction not in DIRECTIONS:
         raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
-    nearer = commitment.committed_turn
+    module_rule = commitment.committed_turn
 
-    def rules_first(rot: float, front: float, goal: Any, held: float, commit: float,
-                    low: float, top: float, sides: Any = None) -> tuple[float, float]:  # fmt: skip
-        if front < commit and held == 0.0 and abs(rot) >= low:
-            held = math.copysign(1.0, rot)
-        return nearer(rot, front, goal, held, commit, low, top, sides)
+    def taken(rot: float, front: float, goal: Any, held: float, commit: float,
+              low: float, top: float, sides: Any = None) -> tuple[float, float]:  # fmt: skip
+        if front < commit and held == 0.0:
+            if direction == "rules" and abs(rot) >= low:
+                held = math.copysign(1.0, rot)
+            elif direction == "nearer" and sides is not None:
+                held = -1.0 if sides[1] < sides[0] else 1.0
+        return module_rule(rot, front, goal, held, commit, low, top, sides)
 
-    commitment.committed_turn = rules_first if direction == "rules" else nearer
+    commitment.committed_turn = taken
     try:
         yield
     finally:
-        commitment.committed_turn = nearer
+        commitment.committed_turn = module_rule
 
 
 def screen(agent: FACL, variant: dict[str, Any], episodes: int) -> dict[str, Any]:
@@ -125,7 +122,7 @@ def main() -> None:
     parser.add_argument("--variants", type=json.loads, default=[{"commit_front_m": 0.45}])
     parser.add_argument("--episodes", type=int, default=100, help="held-out maps per seed")
     parser.add_argument("--steps", type=int, default=DEFAULT_STEPS["avoid"])
-    parser.add_argument("--models", type=Path, default=Path("/tmp/facl_nav_avoid_models"))
+    parser.add_argument("--models", type=Path, default=MODELS)
     parser.add_argument(
         "--out", type=Path, default=Path("benchmarks/results/screens/avoid_commit.jsonl")
     )
@@ -137,7 +134,7 @@ def main() -> None:
     warnings.filterwarnings("ignore", message=".*is out of date.*")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     for seed in args.seeds:
-        agent = trained(seed, args.models, args.steps)
+        agent = trained(seed, args.models, args.steps, env_id=ENV_ID)
         for variant in args.variants:
             line = {"seed": seed, "variant": variant, **screen(agent, variant, args.episodes)}
             print(json.dumps(line), flush=True)

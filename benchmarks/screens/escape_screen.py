@@ -41,6 +41,8 @@ from learn_facl import NOISE, evaluate_u  # noqa: E402
 
 ENV_ID = "facl_nav/FusedNavigation-v1"
 PROTOCOL_STEPS = 100_000
+#: Where the screens keep the models they learn (``--models``), outside the repository.
+MODELS = Path("/tmp/facl_nav_screen_models")
 #: A variant's value from which a constant is off (an escape that never ends or always starts).
 OFF = 1e8
 CONSTANTS = (
@@ -52,12 +54,15 @@ CONSTANTS = (
 )
 
 
-def trained(seed: int, models: Path, steps: int, scenario: str = "random") -> FACL:
-    """The fused v1 model of ``seed`` on ``scenario``: loaded from ``models``, else learned."""
-    path = models / f"fused_v1_{scenario}_seed{seed}_{steps}.npz"
+def trained(
+    seed: int, models: Path, steps: int, scenario: str = "random", env_id: str = ENV_ID
+) -> FACL:
+    """The model FACL learns with ``env_id``'s preset for ``steps`` on ``scenario`` from
+    ``seed``: loaded from ``models``, else learned and kept there (the screens' cache)."""
+    path = models / f"{env_id.split('/')[-1]}_{scenario}_seed{seed}_{steps}.npz"
     if path.exists():
         return FACL.load(path)
-    agent = FACL(gym.make(ENV_ID, scenario=scenario), seed=seed).learn(steps)
+    agent = FACL(gym.make(env_id, scenario=scenario), seed=seed).learn(steps)
     models.mkdir(parents=True, exist_ok=True)
     agent.save(path)
     return agent
@@ -115,7 +120,7 @@ def main() -> None:
     parser.add_argument("--variants", type=json.loads, default=[{}], help="JSON list")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--steps", type=int, default=300_000)
-    parser.add_argument("--models", type=Path, default=Path("benchmarks/results/screens/models"))
+    parser.add_argument("--models", type=Path, default=MODELS)
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/screens/escape.jsonl"))
     parser.add_argument("--table", action="store_true", help="print --out as a table")
     args = parser.parse_args()

@@ -18,45 +18,23 @@ import argparse
 import json
 import sys
 import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager, nullcontext
 from pathlib import Path
-from typing import Any
 
 import facl_nav  # noqa: F401  (registers the ids)
-from facl_nav.agents import commitment
 from facl_nav.evaluation import batch_policy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from escape_screen import ENV_ID, trained  # noqa: E402
+from avoid_commit_screen import direction_rule  # noqa: E402
+from escape_screen import ENV_ID, MODELS, trained  # noqa: E402
 from learn_facl import DEFAULT_STEPS, evaluate, evaluate_u  # noqa: E402
-
-
-@contextmanager
-def nearer_side() -> Iterator[None]:
-    """Inside the block the commitment takes its direction away from the nearer side on
-    every task, as it does without goal."""
-    rules_first = commitment.committed_turn
-
-    def nearer(rot: float, front: float, goal: Any, held: float, commit: float,
-               low: float, top: float, sides: Any = None) -> tuple[float, float]:  # fmt: skip
-        if front < commit and held == 0.0 and sides is not None:
-            held = -1.0 if sides[1] < sides[0] else 1.0
-        return rules_first(rot, front, goal, held, commit, low, top, sides)
-
-    commitment.committed_turn = nearer
-    try:
-        yield
-    finally:
-        commitment.committed_turn = rules_first
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", default="0,1,2,3", help="comma-separated training seeds")
     parser.add_argument("--episodes", type=int, default=100, help="maps and U starts per seed")
-    parser.add_argument("--models", type=Path, default=Path("/tmp/facl_nav_screen_models"))
+    parser.add_argument("--models", type=Path, default=MODELS)
     parser.add_argument(
         "--out", type=Path, default=Path("benchmarks/results/screens/fused_direction.jsonl")
     )
@@ -66,7 +44,7 @@ def main() -> None:
     for seed in (int(s) for s in args.seeds.split(",")):
         policy = batch_policy(trained(seed, args.models, DEFAULT_STEPS["fused"]))
         for direction in ("rules", "nearer"):
-            with nearer_side() if direction == "nearer" else nullcontext():
+            with direction_rule(direction):
                 maps = evaluate(policy, ENV_ID, args.episodes)
                 u = evaluate_u(policy, ENV_ID, args.episodes)
             line = {

@@ -62,7 +62,12 @@ from typing import Any
 
 import numpy as np
 
-from facl_nav.envs.tasks import FRONT_GROUP_NAMES, GOAL_OBSERVATION_NAMES, SONAR_GROUP_NAMES
+from facl_nav.envs.tasks import (
+    FRONT_GROUP_NAMES,
+    GOAL_OBSERVATION_NAMES,
+    SONAR_GROUP_NAMES,
+    side_distances,
+)
 
 #: The front distance (m) under which the committed readout holds its turn's direction.
 COMMIT_FRONT_M = 0.4
@@ -110,8 +115,8 @@ def committed_turn(
         commit_front_m: the front distance (m) under which the direction is held.
         min_turn_deg_s: a readout turn at least this fast gives the direction (deg/s).
         max_turn_deg_s: the rate of the held turn (deg/s).
-        sides_m: without goal, the nearest reading on the right and on the left (m);
-            None: left.
+        sides_m: without goal, the nearest obstacle on the right and on the left (m,
+            :func:`facl_nav.envs.tasks.side_distances`); None: left.
 
     Returns:
         ``(rotation deg/s, direction)``: the command to execute and the state to pass on.
@@ -266,8 +271,7 @@ class Commitment:
         """:func:`committed_turn` on one observation row."""
         front = min(float(row[self.front[0]]), float(row[self.front[1]]))
         angle = None if self.goal_angle is None else float(row[self.goal_angle])
-        g = [float(row[i]) for i in self.groups]  # right side, front right, front left, left
+        sides = side_distances([float(row[i]) for i in self.groups])
         return committed_turn(
-            rot, front, angle, held, commit_front_m, self.min_turn_deg_s,
-            self.max_turn_deg_s, (min(g[0], g[1]), min(g[2], g[3])),
-        )  # fmt: skip
+            rot, front, angle, held, commit_front_m, self.min_turn_deg_s, self.max_turn_deg_s, sides
+        )

@@ -56,10 +56,10 @@ ways (:attr:`FACLParams.greedy_readout`):
 * ``"committed"`` (a departure): the weighted sum (4), with a hysteresis on the turn's
   direction while the front is closed (:mod:`facl_nav.agents.commitment`): under
   :attr:`FACLParams.commit_front_m` the robot keeps turning, at the largest candidate
-  rate, the way it started to turn when the front closed in, so that opposite turns can
-  no longer cancel into a hold; with the front open the command is (4) itself. It is the
-  one readout with a policy state (one direction per episode, SB3's ``predict(state,
-  episode_start)``).
+  rate, the way it took when the front closed in (the rules' turn, or the goal's side; on
+  a task without goal away from the nearer side), so that opposite turns can no longer
+  cancel into a hold; with the front open the command is (4) itself. It has a policy
+  state (one direction per episode, SB3's ``predict(state, episode_start)``).
 * ``"escape"`` (a departure): the committed readout with a Bug-like escape from concave
   obstacles (:mod:`facl_nav.agents.commitment`): when the front closes with the goal
   ahead, the rules read the goal at the obstacle's side until the goal is nearer than it
@@ -135,8 +135,9 @@ class FACLParams:
         greedy_readout: how the greedy policy reads the rules (module docstring):
             ``"weighted"``, the paper's (4), ``"consensus"``, ``"committed"`` or
             ``"escape"``.
-        commit_front_m: the front distance (m, > 0) under which the ``"committed"``
-            readout holds its turn's direction (:mod:`facl_nav.agents.commitment`).
+        commit_front_m: the front distance (m, > 0) under which the ``"committed"`` and
+            ``"escape"`` readouts hold their turn's direction
+            (:mod:`facl_nav.agents.commitment`).
     """
 
     gamma: float = 0.9

@@ -28,7 +28,12 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.agents.facl import observation_batch
-from facl_nav.envs.tasks import GOAL_OBSERVATION_NAMES, MAX_TRANSLATION_MM_S, Task
+from facl_nav.envs.tasks import (
+    GOAL_OBSERVATION_NAMES,
+    MAX_TRANSLATION_MM_S,
+    Task,
+    side_distances,
+)
 
 #: Front and side distances (m) under which the rule avoids. docs/design.md's reference rule
 #: has 0.8 m in front; 0.6 m is better (fusion, 100 random maps of seeds 200000-200099,
@@ -93,7 +98,8 @@ class ReactiveRule:
             if blocked and rho is not None and abs(theta) < math.pi / 2:
                 blocked = rho >= min(front, side) - GOAL_MARGIN_M  # a goal before the obstacle
             if blocked:
-                rot = self.top_rot if min(r_side, r_front) < min(l_front, l_side) else -self.top_rot
+                right, left = side_distances((r_side, r_front, l_front, l_side))
+                rot = self.top_rot if right < left else -self.top_rot
         trans = 0.0
         if theta is not None and self._groups is None and abs(theta) < self.aligned:
             trans = MAX_TRANSLATION_MM_S

@@ -37,7 +37,7 @@ translation, so the paper's "Vit = 0" case never occurs and the goal term pays o
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -140,6 +140,13 @@ def sonar_groups(sonar: np.ndarray | list[float]) -> list[float]:
     return [min(s[a], s[b]) for a, b in SONAR_GROUPS]
 
 
+def side_distances(groups: Sequence[float] | np.ndarray) -> tuple[float, float]:
+    """The nearest obstacle on the right and on the left (m) from the four sonar groups
+    (:func:`sonar_groups`): min(right side, front right), min(front left, left side). The
+    avoidance reward (section 4.2) pays turning away from the nearer of the two."""
+    return min(groups[0], groups[1]), min(groups[2], groups[3])
+
+
 def goal_polar(
     pose: np.ndarray | list[float], goal: np.ndarray | list[float]
 ) -> tuple[float, float]:
@@ -205,7 +212,7 @@ def avoidance_reward(
     so that with nothing nearer than it on either side the sides are equal and every
     rotation scores -1: the term then only speaks when an obstacle is within the horizon.
     """
-    right, left = min(groups[0], groups[1]), min(groups[2], groups[3])
+    right, left = side_distances(groups)
     if horizon is not None:
         right, left = min(right, horizon), min(left, horizon)
     if right < left and rot_deg_s > 0:
