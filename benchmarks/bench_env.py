@@ -38,6 +38,12 @@ from facl_nav.envs import pioneer
 from facl_nav.envs.scenarios import get_scenario
 
 IDS = ("facl_nav/GoalSeeking-v0", "facl_nav/ObstacleAvoidance-v0", "facl_nav/FusedNavigation-v0")
+INDOOR = "facl_nav/IndoorNavigation-v1"
+
+
+def _new_map_label(env_id: str) -> str:
+    kind = "indoor floor" if env_id == INDOOR else "random map"
+    return f"{env_id.split('/')[-1]} (new {kind} each reset)"
 
 
 def env_steps_per_second(env_id: str, steps: int, **kwargs) -> float:
@@ -151,8 +157,8 @@ def main() -> None:
         lambda: env_steps_per_second(IDS[2], args.steps, scenario="cluttered")
     )
     random_maps = {
-        env_id: [timed_resets(env_id, 1000) for _ in range(args.repeats)]
-        for env_id in (IDS[2], "facl_nav/FusedNavigation-v1")
+        env_id: [timed_resets(env_id, n) for _ in range(args.repeats)]
+        for env_id, n in ((IDS[2], 1000), ("facl_nav/FusedNavigation-v1", 1000), (INDOOR, 300))
     }
     resets = {
         "GoalSeeking-v0 (open field, random start/goal)": median(
@@ -162,16 +168,12 @@ def main() -> None:
             lambda: resets_per_second(IDS[2], 2000, scenario="cluttered")
         ),
         **{
-            f"{env_id.split('/')[-1]} (new random map each reset)": float(
-                np.median([wall for wall, _ in runs])
-            )
+            _new_map_label(env_id): float(np.median([wall for wall, _ in runs]))
             for env_id, runs in random_maps.items()
         },
     }
     resets_cpu = {
-        f"{env_id.split('/')[-1]} (new random map each reset)": float(
-            np.median([cpu for _, cpu in runs])
-        )
+        _new_map_label(env_id): float(np.median([cpu for _, cpu in runs]))
         for env_id, runs in random_maps.items()
     }
     validation = {

@@ -46,6 +46,14 @@ ENV_SPECS: dict[str, tuple[str, int | None, dict]] = {
         1000,
         {"task": "fused", "version": 1},
     ),
+    # The fused v1 task on procedural indoor floors (facl_nav/envs/indoor.py). 250 s: the
+    # longest shortest paths of 20 x 20 m floors are about 45 m, 130 s at the top speed,
+    # and a controller held to 20 deg/s loses time at every door.
+    "facl_nav/IndoorNavigation-v1": (
+        "facl_nav.envs.nav_env:NavEnv",
+        2500,
+        {"task": "fused", "version": 1, "scenario": "indoor"},
+    ),
     "facl_nav/P2OS-v0": (
         "facl_nav.p2os.env:P2OSEnv",
         None,

@@ -83,7 +83,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--scenario",
         default="u_dead_end",
         choices=SCENARIOS,
-        help="the map to draw ('random': a seeded random map)",
+        help="the map to draw ('random': a seeded random cluttered map; 'indoor': a seeded"
+        " indoor floor)",
     )
     p.add_argument("--out", type=Path, default=Path("frame.png"), help="PNG to write")
     p.add_argument(
@@ -93,7 +94,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--seed",
         type=int,
         default=0,
-        help="seed of the reset (the map of 'random', and any drawn start or goal)",
+        help="seed of the reset (the map of 'random' or 'indoor', and any drawn start or goal)",
     )
     p.add_argument(
         "--frame-only",

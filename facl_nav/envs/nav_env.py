@@ -1,7 +1,8 @@
 """The Gymnasium env of the paper's behaviours on a simulated P2-DX.
 
-One class serves the six simulated env ids (three behaviours, two versions); the behaviour
-is chosen by the ``task`` kwarg, the reward version by ``version``. The loop (reset, step,
+One class serves the seven simulated env ids (three behaviours, two versions, and the fused
+v1 task on indoor floors, ``IndoorNavigation-v1``); the behaviour is chosen by the ``task``
+kwarg, the reward version by ``version``, the maps by ``scenario``. The loop (reset, step,
 info) is :class:`facl_nav.envs.base.TaskEnv`'s, shared with the P2OS env.
 
 ## Description
@@ -56,19 +57,24 @@ the same settings.
 ## Episode end
 Terminated on a collision (touching a wall or obstacle) or, for goal seeking and fusion, on
 reaching the goal (within ``goal_radius``, ``is_success=True``). Truncated by the registered
-time limit (1000 steps, 100 s, for every behaviour). For avoidance ``is_success``
+time limit (1000 steps, 100 s, for every behaviour; 2500 steps, 250 s, for
+IndoorNavigation, whose floors are up to 20 x 20 m). For avoidance ``is_success``
 means "no collision so far".
 
 ## Scenarios
 ``scenario`` is a name (see :data:`facl_nav.envs.scenarios.SCENARIOS`), a plain dict (see
-:mod:`facl_nav.envs.scenarios`) or ``"random"`` (a new seeded random cluttered map at each
-reset, options in ``map_options``). ``randomize=True`` draws a new start and goal in free
-space at each reset. Defaults: goal seeking ``open_field`` with ``randomize=True`` (a given
-scenario keeps its own start and goal unless ``randomize=True``); avoidance and fusion
-``random``. ``reset(options={"scenario": ..., "start": [x, y, theta],
-"goal": [x, y]})`` overrides these for one episode. A start and goal drawn at reset are
-drawn again until a path wide enough for the robot joins them; a start and goal given
-together that no such path joins, or one given alone that is walled in, are refused
+:mod:`facl_nav.envs.scenarios`), ``"random"`` (a new seeded random cluttered map at each
+reset) or ``"indoor"`` (a new seeded procedural indoor floor of rooms, corridors and doors
+at each reset, :mod:`facl_nav.envs.indoor`); the options of the drawn maps are
+``map_options`` (:data:`facl_nav.envs.map_families.MAP_FAMILIES`). ``randomize=True`` draws
+a new start and goal in free space at each reset. Defaults: goal seeking ``open_field`` with
+``randomize=True`` (a given scenario keeps its own start and goal unless
+``randomize=True``); avoidance and fusion ``random``; IndoorNavigation ``indoor``.
+``reset(options={"scenario": ..., "start": [x, y, theta], "goal": [x, y]})`` overrides
+these for one episode (a family named there takes the env's ``map_options`` when it is the
+env's own family, its defaults otherwise). A start and goal drawn at reset are drawn again
+until a path wide enough for the robot joins them; a start and goal given together that no
+such path joins, or one given alone that is walled in, are refused
 (:class:`~facl_nav.envs.scenarios.UnreachableError`).
 
 ## Bad input
@@ -96,6 +102,8 @@ radians counter-clockwise from x, wrapped to (-pi, pi]. Each is documented on
 :class:`NavEnv` and :class:`~facl_nav.envs.base.TaskEnv`.
 
 ## Version History
+- ``IndoorNavigation-v1``: FusedNavigation-v1's task (observations, actions, reward, physics)
+  on the procedural indoor floors (``scenario="indoor"``), with a 2500-step time limit.
 - v1 (``GoalSeeking-v1``, ``ObstacleAvoidance-v1``, ``FusedNavigation-v1``): the project's
   reading (docs/design.md section 4b), whose reward optimum is the behaviour itself. Same
   observations, actions, physics and episode rules as v0; the paper's terms stay, and v1
@@ -142,14 +150,13 @@ import numpy as np
 
 from facl_nav.envs.base import TaskEnv
 from facl_nav.envs.checks import flag
+from facl_nav.envs.map_families import MAP_FAMILIES, map_family
 from facl_nav.envs.pioneer import CONTROL_PERIOD, SONAR_RAYS_PER_BEAM
 from facl_nav.envs.scenarios import (
     Scenario,
     ScenarioError,
     UnreachableError,
-    check_map_options,
     get_scenario,
-    random_cluttered,
     sample_start_goal,
 )
 from facl_nav.envs.task_config import VERSION_DEFAULT, TaskConfig
@@ -216,13 +223,16 @@ class NavEnv(TaskEnv):
         self.render_mode = render_mode
         # Every option is checked here, before any map is built (World checks them again).
         self._world_kwargs = World.check_options(rays_per_beam, sonar_noise_std, sonar_dropout)
-        self._map_options = check_map_options(map_options)
         randomize = flag(randomize, "randomize", none="the default")
         spec = _DEFAULT_SCENARIO[self.task.name] if scenario is None else scenario
-        self._random_maps = isinstance(spec, str) and spec == "random"
+        self._family = map_family(spec)
+        # map_options are the options of the scenario's map family (random maps when the
+        # scenario is a fixed map, so that reset(options={"scenario": "random"}) takes them).
+        self._map_options = (self._family or MAP_FAMILIES["random"]).check(map_options)
+        self._random_maps = self._family is not None
         self._fixed_scenario = None if self._random_maps else get_scenario(spec)
-        if self._random_maps:
-            random_cluttered(np.random.default_rng(0), **self._map_options)  # check options now
+        if self._random_maps:  # check the options' combination now, not at the first reset
+            self._family.draw(np.random.default_rng(0), self._map_options)
         if randomize is None:  # random starts and goals for goal seeking's default field
             randomize = scenario is None and self.task.name == "goal_seeking"
         self._randomize = bool(randomize)
@@ -251,8 +261,14 @@ class NavEnv(TaskEnv):
 
     @property
     def random_maps(self) -> bool:
-        """Does every reset draw a new random map (``scenario="random"``)?"""
+        """Does every reset draw a new map (``scenario="random"`` or ``"indoor"``)?"""
         return self._random_maps
+
+    @property
+    def map_family(self) -> str | None:
+        """The family of the maps drawn at every reset (``"random"``, ``"indoor"``:
+        :data:`~facl_nav.envs.map_families.MAP_FAMILIES`), None for a fixed scenario."""
+        return None if self._family is None else self._family.name
 
     @property
     def randomize(self) -> bool:
@@ -261,8 +277,9 @@ class NavEnv(TaskEnv):
 
     @property
     def map_options(self) -> dict[str, Any]:
-        """The options of the random maps (a copy; see
-        :func:`~facl_nav.envs.scenarios.random_cluttered`)."""
+        """The options of the maps drawn at reset (a copy; see
+        :func:`~facl_nav.envs.scenarios.random_cluttered` and
+        :func:`~facl_nav.envs.indoor.random_floor`)."""
         return dict(self._map_options)
 
     @property
@@ -275,12 +292,14 @@ class NavEnv(TaskEnv):
     def _episode_scenario(self, options: Mapping[str, Any]) -> Scenario:
         if "scenario" in options:
             spec = options["scenario"]
-            if isinstance(spec, str) and spec == "random":
-                scenario = random_cluttered(self.np_random, **self._map_options)
+            family = map_family(spec)
+            if family is not None:
+                own = family is (self._family or MAP_FAMILIES["random"])
+                scenario = family.draw(self.np_random, self._map_options if own else {})
             else:
                 scenario = get_scenario(spec)
         elif self._random_maps:
-            scenario = random_cluttered(self.np_random, **self._map_options)
+            scenario = self._family.draw(self.np_random, self._map_options)
         else:
             scenario = self._fixed_scenario
             if self._randomize:

@@ -334,7 +334,9 @@ SCENARIO_DATA: dict[str, dict[str, Any]] = {
     },
 }
 
-SCENARIOS: tuple[str, ...] = (*SCENARIO_DATA, "random")
+#: The names that stand for a new map at every reset (facl_nav.envs.map_families).
+GENERATED: tuple[str, ...] = ("random", "indoor")
+SCENARIOS: tuple[str, ...] = (*SCENARIO_DATA, *GENERATED)
 
 
 def get_scenario(spec: str | Mapping[str, Any] | Scenario) -> Scenario:
@@ -342,16 +344,16 @@ def get_scenario(spec: str | Mapping[str, Any] | Scenario) -> Scenario:
     if isinstance(spec, Scenario):
         return spec
     if isinstance(spec, str):
-        if spec == "random":
+        if spec in GENERATED:
             raise ScenarioError(
-                "'random' is not one map: it draws a new one at every reset of an env"
-                " (gym.make(..., scenario='random')); get_scenario takes a fixed map:"
+                f"{spec!r} is not one map: it draws a new one at every reset of an env"
+                f" (gym.make(..., scenario={spec!r})); get_scenario takes a fixed map:"
                 f" {', '.join(SCENARIO_DATA)}, or plain data"
             )
         if spec not in SCENARIO_DATA:
             raise ScenarioError(
                 f"unknown scenario {spec!r}; named maps: {', '.join(SCENARIO_DATA)};"
-                " an env also takes 'random' (a new map at every reset)"
+                " an env also takes 'random' or 'indoor' (a new map at every reset)"
             )
         return from_dict(SCENARIO_DATA[spec], name=spec)
     return from_dict(spec)
