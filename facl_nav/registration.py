@@ -1,8 +1,9 @@
 """Registration of the Gymnasium env ids; safe to call any number of times.
 
-Version 0 of a behaviour is the paper's reward and version 1 the project's reading: v0 is
-not out of date. Gymnasium warns ("The environment ... is out of date") whenever an id has a
-higher version, so :func:`register_envs` silences that one warning for facl-nav's v0 ids.
+Version 0 of a behaviour is the paper's reward, version 1 the project's reading, version 2
+of the fusion v1's reward on a faster action: no version is out of date. Gymnasium warns
+("The environment ... is out of date") whenever an id has a higher version, so
+:func:`register_envs` silences that one warning for facl-nav's ids.
 """
 
 from __future__ import annotations
@@ -54,6 +55,19 @@ ENV_SPECS: dict[str, tuple[str, int | None, dict]] = {
         2500,
         {"task": "fused", "version": 1, "scenario": "indoor"},
     ),
+    # v2: the fusion's v1 reward on the P2-DX's faster action (rotations up to 60 deg/s,
+    # the translation falling with the turn to a turn on the spot; task_config.py), on the
+    # clutter maps and on the indoor floors.
+    "facl_nav/FusedNavigation-v2": (
+        "facl_nav.envs.nav_env:NavEnv",
+        1000,
+        {"task": "fused", "version": 2},
+    ),
+    "facl_nav/IndoorNavigation-v2": (
+        "facl_nav.envs.nav_env:NavEnv",
+        2500,
+        {"task": "fused", "version": 2, "scenario": "indoor"},
+    ),
     "facl_nav/P2OS-v0": (
         "facl_nav.p2os.env:P2OSEnv",
         None,
@@ -78,7 +92,7 @@ def register_envs() -> None:
     """Register every facl-nav env id that is not registered yet."""
     warnings.filterwarnings(
         "ignore",
-        message=r".*The environment facl_nav/\w+-v0 is out of date",
+        message=r".*The environment facl_nav/\w+-v\d+ is out of date",
         category=DeprecationWarning,
     )
     for env_id, (entry_point, max_steps, kwargs) in ENV_SPECS.items():

@@ -28,10 +28,12 @@ TINY = ["--seeds", "2", "--steps", "320", "--eval-every", "320", "--eval-episode
             "unknown env id 'facl_nav/GoalSeeking-v9'; allowed: facl_nav/GoalSeeking-v0, "
             "facl_nav/ObstacleAvoidance-v0, facl_nav/FusedNavigation-v0, "
             "facl_nav/GoalSeeking-v1, facl_nav/ObstacleAvoidance-v1, "
-            "facl_nav/FusedNavigation-v1 (or 'all', 'all-v0', 'all-v1')",
+            "facl_nav/FusedNavigation-v1, facl_nav/IndoorNavigation-v1, "
+            "facl_nav/FusedNavigation-v2, facl_nav/IndoorNavigation-v2 "
+            "(or 'all', 'all-v0', 'all-v1', 'all-v2')",
         ),
         (["--env", "facl_nav/P2OS-v0"], "unknown env id 'facl_nav/P2OS-v0'; allowed:"),
-        (["--env", "all-v2"], "unknown env id 'all-v2'; allowed:"),
+        (["--env", "all-v3"], "unknown env id 'all-v3'; allowed:"),
         (["--env", "all,facl_nav/FusedNavigation-v1"], "env id listed twice"),
         (["--env", "all", "--agents", "facl,td3"], "unknown agent 'td3'; allowed: facl, ppo, dqn"),
         (["--env", "all", "--agents", "ppo,ppo"], "agent listed twice"),

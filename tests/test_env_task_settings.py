@@ -66,12 +66,13 @@ def test_v1_ids_have_the_v1_config_and_the_v0_spec(env_id: str) -> None:
             break
 
 
-def test_v0_ids_are_not_reported_out_of_date() -> None:
+def test_older_versions_are_not_reported_out_of_date() -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         facl_nav.register_envs()  # idempotent; (re)installs its one filter in front
-        for env_id in V1_IDS:
-            gym.make(env_id.replace("-v1", "-v0"))
+        for env_id in [*V1_IDS, "facl_nav/IndoorNavigation-v1"]:  # the fusion has a v2
+            gym.make(env_id.replace("-v1", "-v0") if "Indoor" not in env_id else env_id)
+            gym.make(env_id)
     assert not [w for w in caught if "out of date" in str(w.message)]
 
 
@@ -79,10 +80,13 @@ def test_v0_ids_are_not_reported_out_of_date() -> None:
 @pytest.mark.parametrize("env_id", sorted(V1_IDS))
 def test_v1_ids_pass_the_gymnasium_and_sb3_checkers(env_id: str, action_type: str) -> None:
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    # made outside the error filter: gymnasium's make warns that a v1 id "is out of date"
+    # once a v2 exists, and no facl-nav version is (registration.py)
+    envs = [gym.make(env_id, action_type=action_type).unwrapped for _ in range(2)]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        gym_check_env(gym.make(env_id, action_type=action_type).unwrapped, skip_render_check=True)
-        sb3_checker.check_env(gym.make(env_id, action_type=action_type).unwrapped, warn=True)
+        gym_check_env(envs[0], skip_render_check=True)
+        sb3_checker.check_env(envs[1], warn=True)
 
 
 @pytest.mark.parametrize("env_id", sorted(V1_IDS))

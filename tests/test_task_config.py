@@ -48,8 +48,9 @@ def test_fields_are_the_task_options_plus_name_and_version() -> None:
     assert FIELDS[:2] == ("name", "version")
     # the keyword options a Task took before the config existed, and any added since
     assert set(PAPER) <= set(OPTION_FIELDS) and "name" not in OPTION_FIELDS
-    assert VERSIONS == (0, 1)
-    assert set(VERSION_DEFAULTS) == {(n, v) for n in TASK_NAMES for v in VERSIONS}
+    assert VERSIONS == (0, 1, 2)
+    # versions 0 and 1 of every behaviour; version 2 of the fusion only (its faster action)
+    assert set(VERSION_DEFAULTS) == {(n, v) for n in TASK_NAMES for v in (0, 1)} | {("fused", 2)}
     assert "config" in inspect.signature(Task.__init__).parameters
 
 
@@ -94,8 +95,12 @@ def test_options_given_override_the_version_defaults() -> None:
     ("kwargs", "match"),
     [
         ({"name": "dance"}, r"unknown task 'dance'; allowed: goal_seeking, obstacle_avoidance"),
-        ({"version": 2}, r"fused has no version 2; allowed versions: \(0, 1\)"),
-        ({"version": "1"}, r"version must be an integer in \(0, 1\), got '1'"),
+        ({"version": 3}, r"fused has no version 3; allowed versions: \(0, 1, 2\)"),
+        (
+            {"name": "goal_seeking", "version": 2},
+            r"goal_seeking has no version 2; allowed versions: \(0, 1\)",
+        ),
+        ({"version": "1"}, r"version must be an integer in \(0, 1, 2\), got '1'"),
         ({"version": True}, "version must be an integer"),
         ({"action_type": "joystick"}, r"action_type must be one of \('continuous', 'discrete'\)"),
         ({"goal_reward_mode": "shaped"}, r"goal_reward_mode must be one of \('paper', 'rotation'"),
@@ -126,8 +131,7 @@ def test_errors_are_value_errors_and_the_config_is_frozen() -> None:
     assert cfg.replace(version=1).options() == cfg.options()  # replace keeps the values
 
 
-@pytest.mark.parametrize("name", TASK_NAMES)
-@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize(("name", "version"), sorted(VERSION_DEFAULTS))
 def test_dict_round_trip_is_json_safe(name: str, version: int) -> None:
     cfg = TaskConfig.make(name, version, include_raw_sonar=True, close_radius=0.5)
     data = cfg.to_dict()

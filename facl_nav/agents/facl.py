@@ -105,7 +105,7 @@ READABLE_FORMATS = (1, 2)
 #: Number of elections after which the directed-exploration term (24) is taken as 0.
 DIRECTED_HORIZON = 64
 #: How the greedy policy reads the rules (:attr:`FACLParams.greedy_readout`).
-GREEDY_READOUTS = ("weighted", "consensus", "committed", "escape")
+GREEDY_READOUTS = ("weighted", "consensus", "committed", "escape", "bug2")
 #: Exploration vectors drawn per refill of the psi stream (about this many numbers).
 PSI_BLOCK_NUMBERS = 1 << 16
 
@@ -133,8 +133,8 @@ class FACLParams:
         directed: use the directed exploration (24)-(25).
         trace_floor: traces below this are set to 0.
         greedy_readout: how the greedy policy reads the rules (module docstring):
-            ``"weighted"``, the paper's (4), ``"consensus"``, ``"committed"`` or
-            ``"escape"``.
+            ``"weighted"``, the paper's (4), ``"consensus"``, ``"committed"``,
+            ``"escape"`` or ``"bug2"``.
         commit_front_m: the front distance (m, > 0) under which the ``"committed"`` and
             ``"escape"`` readouts hold their turn's direction
             (:mod:`facl_nav.agents.commitment`).
@@ -278,6 +278,9 @@ PRESETS: dict[tuple[str, int], dict[str, Any]] = {
     **{(task, 0): dict(values) for task, values in _PAPER.items()},
     **{(task, 1): {**_PAPER[task], **_V1_CHANGES[task]} for task in _PAPER},
 }
+#: The fusion's version 2 (v1's reward on the faster action, task_config.py) starts from
+#: the v1 preset.
+PRESETS[("fused", 2)] = dict(PRESETS[("fused", 1)])
 
 PARAM_NAMES = tuple(f.name for f in fields(FACLParams))
 
@@ -693,6 +696,20 @@ def observation_batch(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
 _LOAD_KEYWORDS = ("fast", "verbose", "tensorboard_log", "device")
 
 
+class _ReadoutPolicy:
+    """A FACL model's greedy policy read by one readout, in SB3's ``predict`` shape (the
+    controller of the ``"bug2"`` readout's supervisor)."""
+
+    def __init__(self, model: FACL, readout: str) -> None:
+        self.model, self.readout = model, readout
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:  # fmt: skip
+        return self.model._predict(observation, state, episode_start, True, self.readout)
+
+
 class FACLFileError(ValueError):
     """A file that is not a FACL model, is corrupt, or was made for another env."""
 
@@ -790,6 +807,7 @@ class FACL:
         self._rot_max = max(self.rotations)
         self._trans_max = None if self.translations is None else max(self.translations)
         self._commitment = Commitment.of(self.observation_names, self.rotations)
+        self._supervisor: Any = None  # the "bug2" readout's, made at its first use
         self.seed = seed
         self.fast = bool(fast)
         self.rng = np.random.default_rng(seed)
@@ -1168,6 +1186,28 @@ class FACL:
         the first call is the start of every row). Any other readout, a task without front
         sonars, or ``deterministic=False`` passes ``state`` through unchanged.
         """
+        readout = self.params.greedy_readout
+        if deterministic and readout == "bug2" and self._commitment is not None:
+            if self._commitment.goal_angle is not None:
+                return self._bug_supervisor().predict(observation, state, episode_start, True)
+            readout = "committed"  # without a goal, Bug2 has no m-line: the commitment
+        return self._predict(observation, state, episode_start, deterministic, readout)
+
+    def _bug_supervisor(self) -> Any:
+        """The ``"bug2"`` readout: Bug2's memory (:mod:`facl_nav.agents.supervisor`)
+        around the committed readout of the rules."""
+        if self._supervisor is None:
+            from facl_nav.agents.supervisor import BugSupervisor
+            from facl_nav.envs.tasks import make_task
+
+            controller = _ReadoutPolicy(self, "committed")
+            self._supervisor = BugSupervisor(controller, make_task(self.task_config))
+        return self._supervisor
+
+    def _predict(
+        self, observation: Any, state: Any, episode_start: Any, deterministic: bool, readout: str
+    ) -> tuple[np.ndarray, Any]:
+        """:meth:`predict` with the greedy policy read by ``readout``."""
         batch, single = observation_batch(observation, len(self.observation_names))
         f, a = self.fis, self.arrays
         rules = np.zeros(f.n_slots, dtype=np.int64)
@@ -1175,8 +1215,7 @@ class FACL:
         elected = np.zeros(f.n_slots, dtype=np.int64)
         out = np.zeros(2)
         actions = np.empty((len(batch), self.action_dim), dtype=np.float32)
-        consensus = deterministic and self.params.greedy_readout == "consensus"
-        readout = self.params.greedy_readout
+        consensus = deterministic and readout == "consensus"
         commit = self._commitment if readout in ("committed", "escape") else None
         committed = deterministic and commit is not None
         # the escape needs a goal; without one the escape readout is the committed one

@@ -333,6 +333,9 @@ VERSION_PEAKS: dict[tuple[str, int], dict[str, tuple[float, ...]]] = {
     },
 }
 
+#: The fusion's version 2 (the faster action) keeps v1's partitions.
+VERSION_PEAKS[("fused", 2)] = dict(VERSION_PEAKS[("fused", 1)])
+
 _LABELS = {2: ("near", "far"), 3: ("near", "medium", "far")}
 _UNITS = {"theta_rb": "rad"}
 

@@ -6,8 +6,9 @@ lines (docs/design.md section 4b), with the paper's action limits (20 deg/s, 350
 
 * fused navigation: if the front groups read under ``front_m`` (0.6 m) or a side group
   under ``side_m`` (0.45 m), and that obstacle is not farther than a goal ahead, turn
-  away from the nearer side at the top rate; otherwise steer at the goal, proportionally
-  (``gain`` deg/s per degree of bearing, saturated). The translation is the env's frontal
+  away from the nearer side at 20 deg/s (:data:`AVOID_TURN_DEG_S`, the paper's top rate);
+  otherwise steer at the goal, proportionally (``gain`` deg/s per degree of bearing,
+  saturated at the task's top rotation). The translation is the env's frontal
   law, as for every fused agent.
 * obstacle avoidance: the same avoidance; otherwise straight on.
 * goal seeking: steer at the goal as above; drive at the top speed when the goal is within
@@ -46,6 +47,11 @@ GAIN = 1.0
 GOAL_MARGIN_M = 0.1
 #: Goal seeking drives forward only with the goal within this bearing (deg).
 ALIGNED_DEG = 15.0
+#: The avoidance turn (deg/s), at most the task's top rotation: the paper's top rate, 20.
+#: On the fusion's v2 action (60 deg/s, the translation falling with the turn) a turn at
+#: the top rate is a turn on the spot, and the rule chattered in place at obstacle faces:
+#: 54 % of 50 random maps (seeds 200000-200049) against 90 % avoiding at 20 deg/s.
+AVOID_TURN_DEG_S = 20.0
 
 
 class ReactiveRule:
@@ -76,6 +82,7 @@ class ReactiveRule:
         self.front_m, self.side_m, self.gain = float(front_m), float(side_m), float(gain)
         self.aligned = math.radians(aligned_deg)
         self.top_rot = max(task.rotations_deg_s)
+        self.avoid_rot = min(self.top_rot, AVOID_TURN_DEG_S)
         names = task.observation_names
         # The task puts its 4 sonar groups first (Task.observation_names).
         self._groups = (0, 1, 2, 3) if task.uses_sonar else None
@@ -99,7 +106,7 @@ class ReactiveRule:
                 blocked = rho >= min(front, side) - GOAL_MARGIN_M  # a goal before the obstacle
             if blocked:
                 right, left = side_distances((r_side, r_front, l_front, l_side))
-                rot = self.top_rot if right < left else -self.top_rot
+                rot = self.avoid_rot if right < left else -self.avoid_rot
         trans = 0.0
         if theta is not None and self._groups is None and abs(theta) < self.aligned:
             trans = MAX_TRANSLATION_MM_S

@@ -6,15 +6,20 @@ Example (the three behaviours, FACL against PPO and DQN, 5 seeds)::
         --eval-every 2000 --eval-episodes 10 --out bench_out --workers 2
 
 ``--env`` takes any simulated facl-nav behaviour id of any reward version
-(:data:`BENCH_ENV_IDS`: ``facl_nav/GoalSeeking-v0`` ... ``facl_nav/FusedNavigation-v1``),
-comma-separated, and these groups (:data:`ENV_GROUPS`), which may be combined:
+(:data:`BENCH_ENV_IDS`: ``facl_nav/GoalSeeking-v0`` ... ``facl_nav/FusedNavigation-v1``,
+``facl_nav/IndoorNavigation-v1``, and the fusion's v2 ids ``facl_nav/FusedNavigation-v2``
+and ``facl_nav/IndoorNavigation-v2``), comma-separated, and these groups
+(:data:`ENV_GROUPS`), which may be combined:
 
-* ``all``: the latest version of each behaviour (today v1, the project's reading of the
-  rewards, ``facl_nav/GoalSeeking-v1,facl_nav/ObstacleAvoidance-v1,
-  facl_nav/FusedNavigation-v1``); it follows the newest registered version;
+* ``all``: every behaviour at the latest version all three have (today v1, the project's
+  reading of the rewards, ``facl_nav/GoalSeeking-v1,facl_nav/ObstacleAvoidance-v1,
+  facl_nav/FusedNavigation-v1``);
 * ``all-v0``: version 0 of each, the paper's rewards (what ``all`` meant before the v1 ids
   existed; use it to resume or repeat an earlier ``--env all`` benchmark);
-* ``all-v1``: version 1 of each (``all-v0,all-v1`` is all six).
+* ``all-v1``: version 1 of each (``all-v0,all-v1`` is all six); ``all-v2``: the fusion's
+  version 2 (FusedNavigation-v2, the only behaviour with one).
+
+The indoor floors (IndoorNavigation) are in no group: name them.
 
 The report's command line records the ids a group stood for, so it always reproduces.
 
@@ -62,16 +67,19 @@ BENCH_ENV_IDS: tuple[str, ...] = tuple(_BEHAVIOURS)
 
 
 def _env_groups() -> dict[str, tuple[str, ...]]:
-    """``all`` (the latest version of each behaviour) and ``all-vN`` for each version N."""
-    tasks = list(dict.fromkeys(task for task, _ in _BEHAVIOURS.values()))
-    versions = sorted({version for _, version in _BEHAVIOURS.values()})
-    latest = {task: max(v for t, v in _BEHAVIOURS.values() if t == task) for task in tasks}
-    groups = {
-        "all": tuple(env_id for env_id, (t, v) in _BEHAVIOURS.items() if v == latest[t]),
+    """``all`` (every behaviour at the latest version they all have: v1) and ``all-vN``
+    for each version N, each behaviour on its own maps: an id on another map family
+    (IndoorNavigation) is named alone, and so is a version only the fusion has (v2)."""
+    own_maps = {
+        env_id: tv for env_id, tv in _BEHAVIOURS.items() if "scenario" not in ENV_SPECS[env_id][2]
     }
+    tasks = set(task for task, _ in own_maps.values())
+    versions = sorted({version for _, version in own_maps.values()})
+    common = max(v for v in versions if {t for t, w in own_maps.values() if w == v} == tasks)
+    groups = {"all": tuple(env_id for env_id, (_, v) in own_maps.items() if v == common)}
     for version in versions:
         groups[f"all-v{version}"] = tuple(
-            env_id for env_id, (_, v) in _BEHAVIOURS.items() if v == version
+            env_id for env_id, (_, v) in own_maps.items() if v == version
         )
     return groups
 
@@ -176,11 +184,11 @@ def _env_help() -> str:
     groups = []
     for name, ids in ENV_GROUPS.items():
         if name == "all":
-            what = "the latest version of each behaviour"
+            what = "every behaviour at the latest version all have"
         elif name == "all-v0":
             what = "the paper's rewards; what 'all' meant before the v1 ids"
         else:
-            what = f"version {name.removeprefix('all-v')} of each behaviour"
+            what = f"version {name.removeprefix('all-v')} of each behaviour that has one"
         groups.append(f"'{name}' = {short(ids)} ({what})")
     return (
         "env ids, comma-separated, or groups of them (combinable): "

@@ -102,6 +102,15 @@ radians counter-clockwise from x, wrapped to (-pi, pi]. Each is documented on
 :class:`NavEnv` and :class:`~facl_nav.envs.base.TaskEnv`.
 
 ## Version History
+- v2 (``FusedNavigation-v2``, ``IndoorNavigation-v2``): the fusion's v1 reward, observations
+  and physics on a faster action, the one a P2-DX has and a controller needs to pass a
+  door: the five rotations are -60, -30, 0, 30, 60 deg/s (``max_rotation_deg_s=60``; a
+  continuous action of 1 is 60 deg/s) and the frontal law's translation is multiplied by
+  ``1 - |rotation| / 60 deg/s`` (``turn_slowdown=1``): straight on at the frontal law's
+  speed, a turn on the spot at the top rotation, and between them any turning radius. Under
+  v1's action (20 deg/s at a translation the frontal law alone sets, a 1 m turning circle at
+  full speed) even the oracle, which knows the map, misses doors (benchmarks/RESULTS.md,
+  "indoor floors"). FACL's preset for v2 is v1's.
 - ``IndoorNavigation-v1``: FusedNavigation-v1's task (observations, actions, reward, physics)
   on the procedural indoor floors (``scenario="indoor"``), with a 2500-step time limit.
 - v1 (``GoalSeeking-v1``, ``ObstacleAvoidance-v1``, ``FusedNavigation-v1``): the project's
@@ -135,8 +144,8 @@ radians counter-clockwise from x, wrapped to (-pi, pi]. Each is documented on
   0.8 m, its side sets at 0.3 / 0.6 / 1.2 m and its bearing sets at -25 / 0 / 25 deg
   (:data:`facl_nav.agents.fis.VERSION_PEAKS`).
 - v0: the paper's rewards to the letter (all options off). Never changed. Gymnasium warns
-  that a v0 id "is out of date" once v1 exists; :func:`facl_nav.register_envs` silences
-  that warning, since v0 stays a supported id.
+  that an id "is out of date" once a higher version exists; :func:`facl_nav.register_envs`
+  silences that warning, since every version stays a supported id.
 """
 
 from __future__ import annotations

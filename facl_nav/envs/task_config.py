@@ -37,6 +37,10 @@ import numpy as np
 from facl_nav.envs.tasks import ACTION_TYPES, GOAL_RADIUS, GOAL_REWARD_MODES, TASK_NAMES, TASKS
 
 
+#: Top rotation of a P2-DX (deg/s): its firmware's ROTVELMAX default (P2OS manual).
+MAX_ROTATION_LIMIT_DEG_S = 300.0
+
+
 class TaskConfigError(ValueError):
     """Invalid or conflicting task settings; the message says what is wrong and what is
     allowed."""
@@ -78,6 +82,8 @@ _PAPER: dict[str, Any] = {
     "speed_scaled_alignment": False,
     "min_turn_deg_s": 0.0,  # any rotation counts as turning
     "escape_speed_mm_s": None,  # None: no escape rule
+    "max_rotation_deg_s": 20.0,  # the paper's top rotation
+    "turn_slowdown": 0.0,  # the frontal law alone sets the translation
 }
 
 #: (behaviour, version) -> the default of every option: the single source of truth of what
@@ -108,6 +114,16 @@ VERSION_DEFAULTS: dict[tuple[str, int], dict[str, Any]] = {
         "success_reward": 10.0,  # arriving pays
         "collision_reward": -10.0,  # touching costs
     },
+}
+#: Version 2 of the fusion: v1's reward on an action the P2-DX can do and a controller
+#: needs to pass doors (docs/design.md section 4c; the oracle's screen in
+#: benchmarks/RESULTS.md): rotations up to V2_MAX_ROTATION_DEG_S, and a translation that
+#: falls with the turn, to a turn on the spot at the top rotation.
+V2_MAX_ROTATION_DEG_S = 60.0
+VERSION_DEFAULTS[("fused", 2)] = {
+    **VERSION_DEFAULTS[("fused", 1)],
+    "max_rotation_deg_s": V2_MAX_ROTATION_DEG_S,
+    "turn_slowdown": 1.0,
 }
 
 #: The task versions that exist.
@@ -146,6 +162,12 @@ class TaskConfig:
         escape_speed_mm_s: while the frontal law holds the translation at or under this
             (mm/s), the avoidance term pays +1 only for a turn that opens the front (the
             frontal distance grows over the step) and -1 otherwise; None: off (the paper).
+        max_rotation_deg_s: the top rotation (deg/s, in (0, 300]) of avoidance and fusion:
+            their 5 rotations are this times -1, -1/2, 0, 1/2, 1, and a continuous action
+            of 1 is this; the paper's 20. Goal seeking keeps the paper's 7 rotations.
+        turn_slowdown: s in [0, 1]; the frontal law's translation is multiplied by
+            ``1 - s * |rotation| / max_rotation_deg_s``, so with 1 the robot turns on the
+            spot at the top rotation; the paper's 0 (avoidance and fusion only).
     """
 
     name: str
@@ -164,6 +186,8 @@ class TaskConfig:
     speed_scaled_alignment: bool = VERSION_DEFAULT
     min_turn_deg_s: float = VERSION_DEFAULT
     escape_speed_mm_s: float | None = VERSION_DEFAULT
+    max_rotation_deg_s: float = VERSION_DEFAULT
+    turn_slowdown: float = VERSION_DEFAULT
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or self.name not in TASK_NAMES:
@@ -172,9 +196,8 @@ class TaskConfig:
         if isinstance(version, bool) or not isinstance(version, numbers.Integral):
             raise TaskConfigError(f"version must be an integer in {VERSIONS}, got {version!r}")
         if (self.name, int(version)) not in VERSION_DEFAULTS:
-            raise TaskConfigError(
-                f"{self.name} has no version {version}; allowed versions: {VERSIONS}"
-            )
+            has = tuple(v for n, v in VERSION_DEFAULTS if n == self.name)
+            raise TaskConfigError(f"{self.name} has no version {version}; allowed versions: {has}")
         object.__setattr__(self, "version", int(version))
         defaults = VERSION_DEFAULTS[(self.name, self.version)]
         for key in OPTION_FIELDS:
@@ -205,6 +228,25 @@ class TaskConfig:
         _number(self, "idle_reward")
         _number(self, "min_turn_deg_s", nonnegative=True)
         _number(self, "escape_speed_mm_s", nonnegative=True, none="off")
+        _number(self, "max_rotation_deg_s", positive=True)
+        if not self.max_rotation_deg_s <= MAX_ROTATION_LIMIT_DEG_S:
+            raise TaskConfigError(
+                f"max_rotation_deg_s must be a finite number in (0, {MAX_ROTATION_LIMIT_DEG_S:g}]"
+                f" (deg/s, the P2-DX's top rotation), got {self.max_rotation_deg_s}"
+            )
+        _number(self, "turn_slowdown", nonnegative=True)
+        if not self.turn_slowdown <= 1.0:
+            raise TaskConfigError(
+                f"turn_slowdown must be a finite number in [0, 1], got {self.turn_slowdown}"
+            )
+        if self.name == "goal_seeking":
+            for key in ("max_rotation_deg_s", "turn_slowdown"):
+                if getattr(self, key) != _PAPER[key]:
+                    raise TaskConfigError(
+                        f"{key} applies to obstacle avoidance and fusion, whose translation "
+                        f"follows the frontal law; goal seeking chooses its own: allowed "
+                        f"{_PAPER[key]!r} (the default), got {getattr(self, key)!r}"
+                    )
 
     # --- constructors --------------------------------------------------------------------
     @classmethod

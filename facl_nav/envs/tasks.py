@@ -288,6 +288,12 @@ class Task:
         #: "Close to the goal" of the goal reward (m); by default the success radius.
         close = config.close_radius
         self.close_radius = config.goal_radius if close is None else close
+        #: The top rotation (deg/s) and the translation's fall with the turn (0 to 1).
+        self.max_rotation_deg_s = config.max_rotation_deg_s
+        self.turn_slowdown = config.turn_slowdown
+        self._rotations = tuple(
+            r * config.max_rotation_deg_s / AVOID_ROTATIONS_DEG_S[-1] for r in AVOID_ROTATIONS_DEG_S
+        )
         self.observation_space = self._observation_space()
         self.action_space = self._action_space()
         self._goal = (0.0, 0.0)
@@ -327,8 +333,9 @@ class Task:
 
     @property
     def rotations_deg_s(self) -> tuple[float, ...]:
-        """The discrete rotations (deg/s)."""
-        return AVOID_ROTATIONS_DEG_S
+        """The discrete rotations (deg/s): :data:`AVOID_ROTATIONS_DEG_S` scaled to the
+        task's ``max_rotation_deg_s`` (the paper's 20: those rotations)."""
+        return self._rotations
 
     @property
     def translations_mm_s(self) -> tuple[float, ...] | None:
@@ -359,8 +366,9 @@ class Task:
         """The command (deg/s, mm/s) of an action taken in the current state.
 
         Discrete: an integer index in [0, n). Continuous: a Box vector in [-1, 1], clipped;
-        component 0 scales to +-20 deg/s, component 1 (goal seeking) maps [-1, 1] to
-        [0, 350] mm/s. Raises ValueError for a wrong shape, a NaN or an index out of range.
+        component 0 scales to the top rotation (+-20 deg/s but for ``max_rotation_deg_s``),
+        component 1 (goal seeking) maps [-1, 1] to [0, 350] mm/s. Without component 1 the
+        translation is the frontal law, times ``1 - turn_slowdown * |rot| / top``. Raises ValueError for a wrong shape, a NaN or an index out of range.
         """
         if self.action_type == "discrete":
             rot, trans = self.discrete_command(self._discrete_index(action))
@@ -386,6 +394,8 @@ class Task:
                 trans = None
         if trans is None:
             trans = frontal_speed(self._groups)
+            if self.turn_slowdown:
+                trans *= 1.0 - self.turn_slowdown * abs(rot) / self.max_rotation_deg_s
         return Command(float(rot), float(trans))
 
     def _discrete_index(self, action: Any) -> int:
