@@ -131,10 +131,6 @@ def _facl_job(env_id: str, seed: int, steps: int, episodes: int) -> list[dict[st
     return out
 
 
-def _key(record: dict[str, Any]) -> tuple:
-    return (record["job"],)
-
-
 def run(args: argparse.Namespace) -> None:
     from tqdm import tqdm
 
@@ -185,16 +181,21 @@ def table(args: argparse.Namespace) -> str:
     for env_id in envs:
         rows = [r for r in records if r["env_id"] == env_id]
         agents = list(dict.fromkeys(r["agent"] for r in rows))
-        lines += [f"**{env_id}** ({len(rows[0]['outcomes'])} held-out episodes)", "",
-                  "| agent | seeds | success, median (IQR) [range] | collisions | timeouts | SPL | train s |",
-                  "|---|---:|---|---:|---:|---:|---:|"]  # fmt: skip
+        lines += [
+            f"**{env_id}** ({len(rows[0]['outcomes'])} held-out episodes)",
+            "",
+            "| agent | seeds | success, median (IQR) [range] | collisions | timeouts | SPL"
+            " | train s |",
+            "|---|---:|---|---:|---:|---:|---:|",
+        ]
         for agent in agents:
             rs = [r for r in rows if r["agent"] == agent]
             s = np.array([r["success_rate"] for r in rs]) * 100
             q1, med, q3 = np.percentile(s, [25, 50, 75])
             train = np.median([r["train_s"] for r in rs]) if "train_s" in rs[0] else None
             lines.append(
-                f"| {agent} | {len(rs)} | {med:.1f} % ({q1:.1f}-{q3:.1f}) [{s.min():.0f}-{s.max():.0f}]"
+                f"| {agent} | {len(rs)} | {med:.1f} % ({q1:.1f}-{q3:.1f})"
+                f" [{s.min():.0f}-{s.max():.0f}]"
                 f" | {100 * np.median([r['collision_rate'] for r in rs]):.1f} %"
                 f" | {100 * np.median([r['timeout_rate'] for r in rs]):.1f} %"
                 f" | {np.median([r['spl'] or 0 for r in rs]):.2f} | "
