@@ -219,9 +219,9 @@ def table(args: argparse.Namespace) -> str:
                 f"interval [{100 * lo:+.1f}, {100 * hi:+.1f}]."
             )
         lines.append("")
-    commits = sorted({r["commit"] for r in records})
-    lines.append(f"Recorded at {', '.join(commits)}: `{records[0]['command']}` "
-                 f"({records[0]['machine']}).")  # fmt: skip
+    runs = dict.fromkeys((r["commit"], r["command"], r["machine"]) for r in records)
+    lines.append("Recorded by:")
+    lines += [f"- `{command}` at {commit} ({machine})" for commit, command, machine in runs]
     text = "\n".join(lines)
     print(text)
     return text
@@ -242,12 +242,28 @@ def main() -> None:
     r.add_argument("--records", type=Path, default=RECORDS)
     t = sub.add_parser("table")
     t.add_argument("--records", type=Path, default=RECORDS)
+    t.add_argument(
+        "--write", action="store_true", help="also put the tables into RESULTS.md, in place"
+    )
     args = parser.parse_args()
     args.argv = sys.argv[2:]
     if args.cmd == "run":
         run(args)
     else:
-        table(args)
+        text = table(args)
+        if args.write:
+            write_results(text)
+
+
+def write_results(text: str, path: Path = HERE / "RESULTS.md") -> None:
+    """Replace the text between the indoor markers of RESULTS.md with ``text``."""
+    start, end = "<!-- indoor:start (benchmarks/indoor.py table --write) -->", "<!-- indoor:end -->"
+    doc = path.read_text()
+    if start not in doc or end not in doc:
+        raise SystemExit(f"{path} has no {start} ... {end} section to write into")
+    head, rest = doc.split(start, 1)
+    _, tail = rest.split(end, 1)
+    path.write_text(f"{head}{start}\n{text}\n{end}{tail}")
 
 
 if __name__ == "__main__":

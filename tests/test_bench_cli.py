@@ -62,14 +62,18 @@ def test_bad_arguments_say_what_is_allowed(
 
 V0 = ["facl_nav/GoalSeeking-v0", "facl_nav/ObstacleAvoidance-v0", "facl_nav/FusedNavigation-v0"]
 V1 = [env_id.replace("-v0", "-v1") for env_id in V0]
+V2 = ["facl_nav/FusedNavigation-v2"]
+INDOOR = ["facl_nav/IndoorNavigation-v1", "facl_nav/IndoorNavigation-v2"]
 
 
 @pytest.mark.parametrize(
     "env, expected",
     [
-        ("all", V1),  # the latest version of each behaviour
+        ("all", V1),  # every behaviour at the latest version all have
         ("all-v0", V0),
         ("all-v1", V1),
+        ("all-v2", V2),  # only the fusion has a v2
+        ("facl_nav/IndoorNavigation-v1", INDOOR[:1]),  # in no group: named alone
         ("all-v0,all-v1", V0 + V1),
         ("facl_nav/ObstacleAvoidance-v1,facl_nav/GoalSeeking-v0", [V1[1], V0[0]]),
         (" facl_nav/FusedNavigation-v1 , ", [V1[2]]),
@@ -78,8 +82,8 @@ V1 = [env_id.replace("-v0", "-v1") for env_id in V0]
 def test_env_ids_and_groups(env: str, expected: list[str], tmp_path: Path) -> None:
     argv = ["bench", "--env", env, "--steps", "8", "--eval-every", "8", "--out", str(tmp_path)]
     assert build_parser().parse_args(argv).env == expected
-    assert set(BENCH_ENV_IDS) == set(V0 + V1)
-    assert set(ENV_GROUPS) == {"all", "all-v0", "all-v1"}
+    assert set(BENCH_ENV_IDS) == set(V0 + V1 + V2 + INDOOR)
+    assert set(ENV_GROUPS) == {"all", "all-v0", "all-v1", "all-v2"}
 
 
 def test_bench_on_a_v1_id_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -17,11 +17,12 @@ hyperparameter table and action variant (:mod:`facl_nav.agents.baselines`), and 
 ``model.zip``, ``monitor.csv``, ``learning_curve.png``, ``trajectories.png`` and
 ``summary.json``.
 
-``eval`` runs a saved model (``model.npz`` for FACL, ``model.zip`` for SB3) for K episodes
-(``env.reset(seed=seed + k)``) and reports the success, collision and timeout rates and the
-mean time to goal. A FACL model is evaluated on its own env id with the task settings it
-learned (its saved ``task_config``) unless ``--env`` names another id, whose task must then
-be the same (else an error names the fields that differ).
+``eval`` runs a saved model (``model.npz`` for FACL, ``model.zip`` for SB3), or a
+hand-written agent (``--agent rule|bug2|oracle``, :mod:`facl_nav.agents.handwritten`), for
+K episodes (``env.reset(seed=seed + k)``) and reports the success, collision and timeout
+rates and the mean time to goal. A FACL model is evaluated on its own env id with the task
+settings it learned (its saved ``task_config``) unless ``--env`` names another id, whose
+task must then be the same (else an error names the fields that differ).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from facl_nav.agents.handwritten import HANDWRITTEN
 from facl_nav.cli_types import int_at_least
 from facl_nav.evaluation import EVAL_SEED_BASE, episode_outcome, eval_seeds
 
@@ -97,7 +99,7 @@ hyperparameters and action variant; it needs the 'baselines' extra
 #: What ``facl-nav eval --help`` says before the options (plain text).
 EVAL_DESCRIPTION = """\
 Run a saved model (model.npz for FACL, model.zip for SB3, which needs the 'baselines'
-extra) or the hand-written rule (--agent rule --env ID) for K episodes, the k-th from
+extra) or a hand-written agent (--agent rule|bug2|oracle --env ID) for K episodes, the k-th from
 env.reset(seed=SEED + k), and print the success, collision and timeout rates and the mean
 time to goal. A FACL model runs on its own env id with the task settings it learned
 unless --env names another id, whose task must then be the same."""
@@ -172,7 +174,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     ev = subparsers.add_parser(
         "eval",
-        help="evaluate a saved model (or the hand-written rule) for K episodes",
+        help="evaluate a saved model (or a hand-written agent) for K episodes",
         description=EVAL_DESCRIPTION,
     )
     ev.add_argument(
@@ -183,10 +185,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     ev.add_argument(
         "--agent",
-        choices=("model", "rule"),
+        choices=("model", *HANDWRITTEN),
         default="model",
-        help="'model': the --model file; 'rule': the hand-written reactive rule"
-        " (facl_nav.agents.rule), which needs --env",
+        help="'model': the --model file; or a hand-written agent, which needs --env: "
+        + "; ".join(f"'{h.name}': {h.summary}" for h in HANDWRITTEN.values()),
     )
     ev.add_argument("--env", default=None, help="env id (default: the model's own)")
     ev.add_argument("--episodes", type=positive_int, default=100, help="number of episodes K")
@@ -494,17 +496,24 @@ def _eval_sb3(args: argparse.Namespace) -> int:
     return _evaluate_and_report(args, model, env, env_id)
 
 
-def _eval_rule(args: argparse.Namespace) -> int:
-    """``facl-nav eval --agent rule``: the hand-written reactive rule on ``--env``."""
-    from facl_nav.agents.rule import ReactiveRule
+def _eval_handwritten(args: argparse.Namespace) -> int:
+    """``facl-nav eval --agent rule|bug2|oracle``: a hand-written agent on ``--env``."""
+    from facl_nav.agents.handwritten import get_handwritten
 
+    name = args.agent
     if args.model is not None:
-        args._parser.error("--agent rule takes no --model (the rule learns nothing)")
+        args._parser.error(f"--agent {name} takes no --model (a hand-written agent learns nothing)")
     if args.env is None:
-        args._parser.error("--agent rule needs --env ID")
+        args._parser.error(f"--agent {name} needs --env ID")
+    entry = get_handwritten(name)
     env = _make_env(args.env, _env_kwargs(args))
-    args.model = Path("rule")
-    return _evaluate_and_report(args, ReactiveRule(env), env, args.env)
+    try:
+        env = entry.wrap(env)
+        agent = entry.build(env)
+    except (TypeError, ValueError) as exc:  # e.g. a task without the goal the agent needs
+        raise SystemExit(f"facl-nav eval: --agent {name} cannot drive {args.env}: {exc}") from None
+    args.model = Path(name)
+    return _evaluate_and_report(args, agent, env, args.env)
 
 
 def eval_command(args: argparse.Namespace) -> int:
@@ -512,8 +521,8 @@ def eval_command(args: argparse.Namespace) -> int:
     from facl_nav.agents.facl import FACL, FACLFileError
     from facl_nav.envs.task_config import TaskConfigError
 
-    if args.agent == "rule":
-        return _eval_rule(args)
+    if args.agent != "model":
+        return _eval_handwritten(args)
     if args.model is None:
         args._parser.error("pass --model DIR/model.npz|model.zip, or --agent rule --env ID")
     if args.model.suffix == ".zip":

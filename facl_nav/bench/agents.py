@@ -12,6 +12,9 @@ factory and a seed, how to train it for an exact number of env steps, and which 
 * ``rule``: the hand-written reactive rule of :mod:`facl_nav.agents.rule`, the floor every
   learner is compared with. It learns nothing: its budget is counted, no env step is taken,
   and its curve is flat.
+* ``bug2`` and ``oracle``: the other hand-written agents of
+  :mod:`facl_nav.agents.handwritten` (Bug2 on sonar and odometry; A* on the true map, the
+  ceiling), each evaluated on the env its wrapper makes; like the rule, they learn nothing.
 
 Register another agent by adding an entry to :data:`AGENTS`.
 """
@@ -108,6 +111,37 @@ def _rule_describe(env_id: str) -> dict[str, Any]:
     }
 
 
+# --- the other hand-written agents (facl_nav.agents.handwritten) -------------------------
+def _handwritten_entry(name: str) -> AgentEntry:
+    """A hand-written agent that learns nothing, evaluated on the env its wrapper makes."""
+
+    def build(make_env: EnvFactory, seed: int, env_id: str, torch_threads: int) -> Any:
+        from facl_nav.agents.handwritten import get_handwritten
+
+        entry = get_handwritten(name)
+        return entry.build(entry.wrap(make_env()))
+
+    def wrap_eval_env(env: gym.Env, env_id: str) -> gym.Env:
+        from facl_nav.agents.handwritten import get_handwritten
+
+        return get_handwritten(name).wrap(env)
+
+    def describe(env_id: str) -> dict[str, Any]:
+        from facl_nav.agents.handwritten import get_handwritten
+
+        return {"action_type": "continuous", **get_handwritten(name).describe()}
+
+    return AgentEntry(
+        name,
+        action_type=lambda env_id: "continuous",
+        build=build,
+        learn=lambda agent, steps: None,
+        wrap_eval_env=wrap_eval_env,
+        describe=describe,
+        learns=False,
+    )
+
+
 # --- Stable-Baselines3 ------------------------------------------------------------------
 def _sb3_entry(algo: str) -> AgentEntry:
     def action_type(env_id: str) -> str:
@@ -165,6 +199,7 @@ AGENTS: dict[str, AgentEntry] = {
         describe=_rule_describe,
         learns=False,
     ),
+    **{name: _handwritten_entry(name) for name in ("bug2", "oracle")},
 }
 
 

@@ -1,7 +1,9 @@
 """Path search on the map inflated by the robot radius.
 
-Used to prove that a generated goal is reachable and to compute the shortest path
-length for SPL. The map is rasterised on a grid (``resolution`` metres a cell); a cell
+Used to prove that a generated goal is reachable, to compute the shortest path
+length for SPL, and to give the oracle its path (:meth:`OccupancyGrid.path_waypoints`,
+:meth:`OccupancyGrid.path_cells`, with an optional per-cell cost; one A* serves them all).
+The map is rasterised on a grid (``resolution`` metres a cell); a cell
 is free when its centre is outside every obstacle and farther than the robot radius
 from every wall and obstacle edge. Paths move between 8-connected free cells.
 """
@@ -105,14 +107,86 @@ class OccupancyGrid:
     def shortest_path_length(self, a: tuple[float, float], b: tuple[float, float]) -> float:
         """Length (m) of the shortest 8-connected free path from a to b (inf if none).
 
-        The straight pieces from a and b to their cells' centres are included.
+        The straight pieces from a and b to their cells' centres are included; the path is
+        that of :meth:`path_waypoints`.
         """
+        waypoints = self._waypoints(a, b)
+        if waypoints is None:
+            return float("inf")
+        # Summed from b, as the string was pulled (the recorded SPLs used this order).
+        length, anchor = 0.0, waypoints[0]
+        for point in waypoints[1:]:
+            length += float(np.hypot(point[0] - anchor[0], point[1] - anchor[1]))
+            anchor = point
+        return length
+
+    def path_waypoints(
+        self,
+        a: tuple[float, float],
+        b: tuple[float, float],
+        cell_cost: np.ndarray | None = None,
+    ) -> np.ndarray | None:
+        """The A* path from a to b as waypoints, an (n, 2) array (m) from a to b, or None
+        when no free path joins them.
+
+        The path is the cheapest 8-connected free path between the cells of a and b
+        (:meth:`nearest_free`; no corner cutting), a step costing its length in cells,
+        times ``1 + cell_cost[cell entered]`` when ``cell_cost`` (a float array of the
+        grid's shape, >= 0) is given, then pulled taut: a cell centre is kept only where
+        the straight line from the last kept point would leave free space
+        (:meth:`line_of_sight`). Its ends are a and b themselves. With ``cell_cost`` None
+        its length is :meth:`shortest_path_length`.
+        """
+        waypoints = self._waypoints(a, b, cell_cost)
+        return None if waypoints is None else np.array(waypoints[::-1], dtype=np.float64)
+
+    def path_cells(
+        self,
+        a: tuple[float, float],
+        b: tuple[float, float],
+        cell_cost: np.ndarray | None = None,
+    ) -> list[tuple[int, int]] | None:
+        """The cells (row, col) of the A* path of :meth:`path_waypoints` before it is pulled
+        taut, from a's cell to b's, or None when no free path joins them."""
         ca, cb = self.nearest_free(a), self.nearest_free(b)
         if ca is None or cb is None:
-            return float("inf")
+            return None
+        cells = self._astar(ca, cb, cell_cost)
+        return None if cells is None else cells[::-1]
+
+    def _waypoints(
+        self,
+        a: tuple[float, float],
+        b: tuple[float, float],
+        cell_cost: np.ndarray | None = None,
+    ) -> list[tuple[float, float]] | None:
+        """The pulled waypoints from b back to a (see :meth:`path_waypoints`), or None."""
+        ca, cb = self.nearest_free(a), self.nearest_free(b)
+        if ca is None or cb is None:
+            return None
         if np.hypot(a[0] - b[0], a[1] - b[1]) < self.resolution:
-            return float(np.hypot(a[0] - b[0], a[1] - b[1]))
-        # A* over the grid; octile heuristic.
+            return [tuple(b), tuple(a)]
+        cells = self._astar(ca, cb, cell_cost)
+        if cells is None:
+            return None
+        # Pull the string taut from the goal: keep a cell only where the straight line
+        # from the last kept point would leave free space.
+        points = [tuple(b)] + [(self.xs[c], self.ys[r]) for r, c in cells] + [tuple(a)]
+        kept, anchor, k = [points[0]], points[0], 1
+        while k < len(points) - 1:
+            if not self.line_of_sight(anchor, points[k + 1]):
+                kept.append(points[k])
+                anchor = points[k]
+            k += 1
+        kept.append(points[-1])
+        return kept
+
+    def _astar(
+        self, ca: tuple[int, int], cb: tuple[int, int], cell_cost: np.ndarray | None = None
+    ) -> list[tuple[int, int]] | None:
+        """The cells of the cheapest free path from cell ``ca`` to cell ``cb``, from cb
+        back to ca, or None if none: A* over 8-connected free cells with the octile
+        heuristic (admissible: every step costs at least its length), no corner cutting."""
         rows, cols = self.free.shape
         diag = np.sqrt(2.0)
         dist = np.full(self.free.shape, np.inf)
@@ -125,6 +199,7 @@ class OccupancyGrid:
         heap = [(h(ca), 0.0, ca)]
         steps = [(dr, dc, diag if dr and dc else 1.0) for dr in (-1, 0, 1) for dc in (-1, 0, 1)]
         steps.remove((0, 0, 1.0))
+        parent: dict[tuple[int, int], tuple[int, int]] = {}
         while heap:
             _, g, rc = heapq.heappop(heap)
             if rc == cb:
@@ -137,14 +212,20 @@ class OccupancyGrid:
                 if 0 <= nr < rows and 0 <= nc < cols and self.free[nr, nc]:
                     if dr and dc and not (self.free[r, nc] and self.free[nr, c]):
                         continue  # no corner cutting
-                    ng = g + w
+                    ng = g + (w if cell_cost is None else w * (1.0 + cell_cost[nr, nc]))
                     if ng < dist[nr, nc]:
                         dist[nr, nc] = ng
+                        parent[nr, nc] = rc
                         heapq.heappush(heap, (ng + h((nr, nc)), ng, (nr, nc)))
         if not np.isfinite(dist[cb]):
-            return float("inf")
-        # Walk the cells back from the goal, then pull the string taut: keep a cell only
-        # where the straight line from the last kept point would leave free space.
+            return None
+        if cell_cost is not None:  # walk the parents back (a costed path is not greedy)
+            cells = [cb]
+            while cells[-1] != ca:
+                cells.append(parent[cells[-1]])
+            return cells
+        # Walk the cells back from the goal, each time to the neighbour nearest the start
+        # (the recorded SPLs used this walk).
         cells = [cb]
         while cells[-1] != ca:
             r, c = cells[-1]
@@ -155,14 +236,7 @@ class OccupancyGrid:
                     key=lambda rc: dist[rc] if np.isfinite(dist[rc]) else np.inf,
                 )
             )  # fmt: skip
-        points = [tuple(b)] + [(self.xs[c], self.ys[r]) for r, c in cells] + [tuple(a)]
-        length, anchor, k = 0.0, points[0], 1
-        while k < len(points) - 1:
-            if not self.line_of_sight(anchor, points[k + 1]):
-                length += float(np.hypot(points[k][0] - anchor[0], points[k][1] - anchor[1]))
-                anchor = points[k]
-            k += 1
-        return length + float(np.hypot(points[-1][0] - anchor[0], points[-1][1] - anchor[1]))
+        return cells
 
     def line_of_sight(self, p: tuple[float, float], q: tuple[float, float]) -> bool:
         """Does the straight segment from p to q (m) stay in free cells?"""

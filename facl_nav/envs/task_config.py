@@ -36,7 +36,6 @@ import numpy as np
 
 from facl_nav.envs.tasks import ACTION_TYPES, GOAL_RADIUS, GOAL_REWARD_MODES, TASK_NAMES, TASKS
 
-
 #: Top rotation of a P2-DX (deg/s): its firmware's ROTVELMAX default (P2OS manual).
 MAX_ROTATION_LIMIT_DEG_S = 300.0
 

@@ -368,7 +368,8 @@ class Task:
         Discrete: an integer index in [0, n). Continuous: a Box vector in [-1, 1], clipped;
         component 0 scales to the top rotation (+-20 deg/s but for ``max_rotation_deg_s``),
         component 1 (goal seeking) maps [-1, 1] to [0, 350] mm/s. Without component 1 the
-        translation is the frontal law, times ``1 - turn_slowdown * |rot| / top``. Raises ValueError for a wrong shape, a NaN or an index out of range.
+        translation is the frontal law, times ``1 - turn_slowdown * |rot| / top``. Raises
+        ValueError for a wrong shape, a NaN or an index out of range.
         """
         if self.action_type == "discrete":
             rot, trans = self.discrete_command(self._discrete_index(action))
