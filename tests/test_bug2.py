@@ -183,8 +183,9 @@ def test_bad_input(env, bug2):
         Bug2(env, turn="sideways")
     with pytest.raises(TypeError, match="unknown Bug2 parameters"):
         Bug2(env, wall_distance=0.5)
-    for name, value in (("wall_m", -0.5), ("kp", math.nan), ("front_hit_m", "0.6"),
-                        ("hit_bearing_deg", 200.0), ("lookahead_m", 0.0), ("kd", True)):  # fmt: skip
+    bad = (("wall_m", -0.5), ("kp", math.nan), ("front_hit_m", "0.6"),
+           ("hit_bearing_deg", 200.0), ("lookahead_m", 0.0), ("kd", True))  # fmt: skip
+    for name, value in bad:
         with pytest.raises(ValueError, match=name):
             Bug2(env, **{name: value})
     with pytest.raises(ValueError, match="return_m"):
@@ -221,8 +222,10 @@ def test_bug2_follows_a_wall_through_a_door():
     wall = 0.1
     scenario = {
         "bounds": [0, 0, 8, 6],
-        "obstacles": [[[4, 0], [4 + wall, 0], [4 + wall, 3.4], [4, 3.4]],
-                      [[4, 4.2], [4 + wall, 4.2], [4 + wall, 6], [4, 6]]],  # fmt: skip
+        "obstacles": [
+            [[4, 0], [4 + wall, 0], [4 + wall, 3.4], [4, 3.4]],
+            [[4, 4.2], [4 + wall, 4.2], [4 + wall, 6], [4, 6]],
+        ],  # fmt: skip
         "start": [1.5, 2.6, 0.0],
         "goal": [6.5, 2.6],
     }

@@ -249,7 +249,9 @@ class Bug2:
         lookahead_m: float | None = None,
         **params: Any,
     ) -> None:
-        task = env if isinstance(env, Task) else getattr(getattr(env, "unwrapped", None), "task", None)
+        task = (
+            env if isinstance(env, Task) else getattr(getattr(env, "unwrapped", None), "task", None)
+        )
         if not isinstance(task, Task):
             raise TypeError(f"Bug2 needs a facl-nav env or Task, got {type(env).__name__}")
         if not (task.uses_goal and task.uses_sonar):
@@ -271,7 +273,9 @@ class Bug2:
             for name, (default, low, unit) in _PARAMS.items()
         }
         if values["hit_bearing_deg"] > 180.0:
-            raise ValueError(f"hit_bearing_deg must be at most 180 (deg), got {values['hit_bearing_deg']}")
+            raise ValueError(
+                f"hit_bearing_deg must be at most 180 (deg), got {values['hit_bearing_deg']}"
+            )
         if values["return_m"] >= values["away_m"]:
             raise ValueError(
                 f"return_m ({values['return_m']} m) must be less than away_m ({values['away_m']} m)"
@@ -346,7 +350,9 @@ class Bug2:
             return -self.top
         return rot
 
-    def _go(self, groups: list[float], theta: float, rho: float, pose: tuple, st: np.ndarray) -> float:
+    def _go(
+        self, groups: list[float], theta: float, rho: float, pose: tuple, st: np.ndarray
+    ) -> float:
         """The motion-to-goal rotation (deg/s)."""
         x, y, heading = pose
         sx, sy, gx, gy = st[_SX], st[_SY], st[_GX], st[_GY]
@@ -508,7 +514,9 @@ class Bug2:
         ``deterministic`` is accepted for SB3's signature: the policy is deterministic.
         """
         shape = np.shape(observation)
-        if len(shape) in (1, 2) and shape[-1] == self.observation_size - len(POSE_OBSERVATION_NAMES):
+        if len(shape) in (1, 2) and shape[-1] == self.observation_size - len(
+            POSE_OBSERVATION_NAMES
+        ):
             raise ValueError(
                 f"Bug2 reads the task's observation with the pose appended, shape "
                 f"({self.observation_size},) or (n, {self.observation_size}), got {shape}: "

@@ -9,7 +9,8 @@ paper's observation.
 The harness builds an agent from one env and evaluates it on others, calling
 ``agent.predict(obs)`` with observations only; so the map reaches the oracle through the
 observation of a wrapped env, :class:`PlannedPath` (``wrap_env(env)``), and :class:`Oracle`
-is a plain SB3-shaped policy of that observation, with no state.
+is an SB3-shaped policy of that observation whose state (``predict``'s ``state``, which the
+evaluation carries from step to step) is one turn direction per row.
 
 Planner (:func:`plan_path`, at reset, and again when the robot strays):
 
@@ -55,7 +56,12 @@ Follower (the observation of :class:`PlannedPath`, the action of :class:`Oracle`
   own model: on 40 floors x 5 rotations held 6 s from the start, the rollout and the env
   touched at the same step 200 times out of 200. The agent keeps the pure-pursuit rotation
   if both candidates around it are safe for the whole horizon, else takes the safe
-  candidate nearest it, else the one that touches last. (The sonar groups would be a
+  candidate nearest it, else the one that touches last. Overriding, it commits to the
+  turn's direction (its state) until the pure pursuit is safe and turns that way, or is
+  safe and the frontal law lets the robot drive at :data:`FREE_M_S`; and with the robot
+  held by the frontal law, standing still does not count as safe. Without these, a robot
+  started against a jamb or wedged under a desk turned on the spot one way, crept, turned
+  back, and timed out (two of the 300 tuning floors and offices). (The sonar groups would be a
   weaker safety layer: they see nothing behind 90 degrees, miss thin jambs between rays,
   and the jambs they see are where the path must go. Not measured.)
 * replanning: a new path from where the robot is when it strays more than
@@ -145,6 +151,12 @@ PROJECTION_AHEAD_M = 2.0
 #: not tuned.
 HEADING_GAIN = 1.5
 CREEP_M_S = 0.05
+#: The translation (m/s, the frontal law's at 0.68 m) from which the robot counts as free to
+#: drive: the safety layer's commitment to a turn direction may end (Oracle._safe). Chosen
+#: from the two deadlocks of the tuning seeds it breaks (a start against a door's jamb,
+#: one wedged under a desk), each of which cycled between turning in place one way and
+#: creeping back the other.
+FREE_M_S = 0.2
 #: Replanning: the cross-track distance (m) at which the robot has left the path, and the
 #: fewest steps between two plans (a plan of a 20 x 20 m floor costs about 0.1 s). Chosen;
 #: replanning on these triggers is worth 2 points of floors and 3 of clutter (above).
@@ -570,10 +582,16 @@ class Oracle:
         env: the env wrapped by :func:`wrap_env` (its task must have a goal).
         heading_gain: turn-on-the-spot gain (rad/s per rad of carrot bearing).
         safety: use the safety layer's safe times (False: pure pursuit alone).
+        commit: hold the safety layer's turn direction (:meth:`_safe`; False: each step
+            afresh, the state stays 0).
     """
 
     def __init__(
-        self, env: gym.Env, heading_gain: float = HEADING_GAIN, safety: bool = True
+        self,
+        env: gym.Env,
+        heading_gain: float = HEADING_GAIN,
+        safety: bool = True,
+        commit: bool = True,
     ) -> None:
         task = getattr(env.unwrapped, "task", None)
         if not isinstance(task, Task):
@@ -598,14 +616,17 @@ class Oracle:
         self.task = task
         self.heading_gain = float(heading_gain)
         self.safety = bool(safety)
+        self.commit = bool(commit)
         self.limits = ActionLimits.of(task)
         self.task_size = planned.task_size
         self.horizon_s = planned.horizon_s
         self._fractions = np.array(CANDIDATES)
         self._dim = self.task_size + len(PLAN_OBSERVATION_NAMES)
 
-    def fraction(self, obs: np.ndarray) -> float:
-        """The rotation, a fraction of the top rotation in [-1, 1], for one observation."""
+    def fraction(self, obs: np.ndarray, committed: float = 0.0) -> tuple[float, float]:
+        """The rotation, a fraction of the top rotation in [-1, 1], for one observation, and
+        the turn direction the safety layer is committed to after it (+1 left, -1 right, 0
+        none); ``committed`` is that direction after the previous step."""
         n, lim = self.task_size, self.limits
         top_w = math.radians(lim.top_rot_deg_s)
         v0 = lim.translation_m_s(min(obs[1], obs[2]), 0.0)
@@ -617,24 +638,46 @@ class Oracle:
             spot = max(-1.0, min(1.0, self.heading_gain * bearing / top_w))
             if abs(spot) > abs(a):
                 a = spot
-        if self.safety:
-            safe_times = np.asarray(obs[n + 4 : n + 4 + len(CANDIDATES)], dtype=np.float64)
-            a = self._safe(a, safe_times)
-        return a
+        if not self.safety:
+            return a, 0.0
+        safe_times = np.asarray(obs[n + 4 : n + 4 + len(CANDIDATES)], dtype=np.float64)
+        return self._safe(
+            a, safe_times, held=v0 < CREEP_M_S, free=v0 >= FREE_M_S, committed=committed
+        )
 
-    def _safe(self, a: float, safe_times: np.ndarray) -> float:
-        """``a`` if both candidates around it are safe for the horizon, else the safe
-        candidate nearest it, else (none safe) the one that touches last."""
+    def _safe(
+        self, a: float, safe_times: np.ndarray, held: bool, free: bool, committed: float
+    ) -> tuple[float, float]:
+        """The safety layer's choice (module docstring) and the direction it commits to.
+
+        ``a`` if both candidates around it are safe for the horizon; else the safe
+        candidate nearest it, among those turning the committed way if any (so that it
+        does not swing back into the state it turned out of); else the one that touches
+        last. A commitment ends when ``a`` is safe and turns the committed way, or is safe
+        and the robot is ``free`` (the frontal law lets it drive at FREE_M_S or more):
+        turning on the spot or creeping, the robot keeps turning the free way round to its
+        carrot rather than back into a trap its horizon no longer sees. While the frontal
+        law holds it (``held``), no rotation is not safe: it goes nowhere, and a stop that
+        stays safe for ever is a deadlock."""
+
         ok = safe_times >= self.horizon_s - 1e-6
-        if ok.all():
-            return a
         fr = self._fractions
+        if held:
+            ok &= fr != 0.0
         i = int(np.searchsorted(fr, a))
-        if ok[max(i - 1, 0)] and ok[min(i, len(fr) - 1)]:
-            return a
-        choice = ok if ok.any() else safe_times >= safe_times.max() - 1e-9
+        nominal_ok = ok[max(i - 1, 0)] and ok[min(i, len(fr) - 1)] and not (held and a == 0.0)
+        if nominal_ok and (not committed or free or np.sign(a) == committed):
+            return a, 0.0
+        if ok.any():
+            same = ok & (np.sign(fr) == committed) if committed else ok
+            choice = same if same.any() else ok
+        else:
+            choice = safe_times >= safe_times.max() - 1e-9
         idx = np.flatnonzero(choice)
-        return float(fr[idx[np.argmin(np.abs(fr[idx] - a))]])
+        pick = float(fr[idx[np.argmin(np.abs(fr[idx] - a))]])
+        if not self.commit:
+            return pick, 0.0
+        return pick, float(np.sign(pick)) if pick else committed
 
     def predict(
         self,
@@ -642,15 +685,37 @@ class Oracle:
         state: Any = None,
         episode_start: Any = None,
         deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        """The action for one observation or a batch ``(n, obs_dim)`` (SB3's shape); the
-        oracle has no state (``state`` is returned as given)."""
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The action for one observation or a batch ``(n, obs_dim)`` (SB3's shape), and the
+        state: one float per row, the turn direction the safety layer is committed to (pass
+        it back with the next observations; None or ``episode_start`` True starts a row
+        afresh). Rows are independent."""
         batch, single = observation_batch(observation, self._dim)
+        rows = len(batch)
+        committed = np.zeros(rows)
+        if state is not None:
+            try:
+                given = np.asarray(state, dtype=np.float64).reshape(-1)
+            except (TypeError, ValueError):
+                given = np.full(rows + 1, np.nan)  # refused below
+            if given.shape != (rows,) or not np.all(np.isin(given, (-1.0, 0.0, 1.0))):
+                raise ValueError(
+                    f"state must be None or the {rows} turn directions (-1, 0, 1) predict "
+                    f"returned, got {state!r}"
+                )
+            committed = given.copy()
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if starts.shape != (rows,):
+                raise ValueError(f"episode_start must have {rows} entries, got {starts.shape}")
+            committed[starts] = 0.0
         top = self.limits.top_rot_deg_s
-        actions = np.stack(
-            [self.task.command_to_action(self.fraction(row) * top, 0.0) for row in batch]
-        )
-        return (actions[0] if single else actions), state
+        actions = []
+        for k, row in enumerate(batch):
+            fraction, committed[k] = self.fraction(row, committed[k])
+            actions.append(self.task.command_to_action(fraction * top, 0.0))
+        actions = np.stack(actions)
+        return (actions[0] if single else actions), committed
 
     def __repr__(self) -> str:
         return f"Oracle({self.task.name}, top {self.limits.top_rot_deg_s:g} deg/s)"
