@@ -36,7 +36,7 @@ def bug2(env):
 def _following(bug2, side=-1.0):
     """The state after a hit at (2, 0) facing a goal at (7, 0) from a start at (0, 0)."""
     _, st = bug2.predict(_obs([CLEAR] * 4, 0.0, 7.0, (0.0, 0.0, 0.0)))
-    _, st = bug2.predict(_obs([2.0, 0.5, 0.55, 2.0], 0.0, 5.0, (2.0, 0.0, 0.0)), st)
+    _, st = bug2.predict(_obs([2.0, 0.4, 0.48, 2.0], 0.0, 5.0, (2.0, 0.0, 0.0)), st)
     assert st[0, B._MODE] == B.MODE_FOLLOW and st[0, B._SIDE] == side
     return st
 
@@ -61,10 +61,10 @@ def test_an_obstacle_ahead_is_a_hit(bug2):
     st = _following(bug2)  # nearer on the right: turn left, the wall on the right
     assert st[0, [B._HX, B._HY]] == pytest.approx([2.0, 0.0])
     assert st[0, B._HIT_D] == pytest.approx(5.0) and st[0, B._HITS] == 1
-    action, _ = bug2.predict(_obs([2.0, 0.5, 0.55, 2.0], 0.0, 5.0, (2.0, 0.0, 0.0)), st)
+    action, _ = bug2.predict(_obs([2.0, 0.4, 0.48, 2.0], 0.0, 5.0, (2.0, 0.0, 0.0)), st)
     assert action[0] == 1.0  # front blocked: away from the wall at the top rate
     # nearer on the left: the mirror image
-    _, st = bug2.predict(_obs([2.0, 0.55, 0.5, 2.0], 0.0, 5.0, (0.0, 0.0, 0.0)))
+    _, st = bug2.predict(_obs([2.0, 0.48, 0.4, 2.0], 0.0, 5.0, (0.0, 0.0, 0.0)))
     assert st[0, B._MODE] == B.MODE_FOLLOW and st[0, B._SIDE] == 1.0
 
 
@@ -79,13 +79,13 @@ def test_the_side_rule_and_fixed_sides(env, bug2):
 
 def test_only_an_obstacle_in_the_way_is_a_hit(bug2):
     # the goal in view, nearer than the wall ahead: steer at it
-    action, st = bug2.predict(_obs([2.0, 0.5, 0.55, 2.0], 5.0, 0.3, (0.0, 0.0, 0.0)))
+    action, st = bug2.predict(_obs([2.0, 0.4, 0.48, 2.0], 5.0, 0.2, (0.0, 0.0, 0.0)))
     assert st[0, B._MODE] == B.MODE_GO and action[0] == pytest.approx(0.25)
     # the goal far to the left (still turning from the start): turn to it, no hit
-    action, st = bug2.predict(_obs([2.0, 0.5, 0.55, 2.0], 120.0, 4.0, (0.0, 0.0, 0.0)))
+    action, st = bug2.predict(_obs([2.0, 0.4, 0.48, 2.0], 120.0, 4.0, (0.0, 0.0, 0.0)))
     assert st[0, B._MODE] == B.MODE_GO and action[0] == 1.0
     # an obstacle on the right front, the goal on the open left front: turn to it, no hit
-    action, st = bug2.predict(_obs([2.0, 0.5, 2.0, 2.0], 30.0, 4.0, (0.0, 0.0, 0.0)))
+    action, st = bug2.predict(_obs([2.0, 0.4, 2.0, 2.0], 30.0, 4.0, (0.0, 0.0, 0.0)))
     assert st[0, B._MODE] == B.MODE_GO and action[0] == 1.0
 
 
@@ -102,10 +102,10 @@ def test_the_orbit_guard(bug2):
 
 def test_the_wall_law(bug2):
     st = _following(bug2)  # the wall on the right, set at 0.5 m
-    far = _obs([0.7, 0.7, 1.5, CLEAR], 90.0, 5.0, (2.3, 0.5, 0.0))
+    far = _obs([0.7, 0.6, 1.5, CLEAR], 90.0, 5.0, (2.3, 0.5, 0.0))
     action, st = bug2.predict(far, st)
     assert st[0, B._MODE] == B.MODE_FOLLOW and action[0] < 0.0  # too far: towards it
-    near = _obs([0.4, 0.7, 1.5, CLEAR], 90.0, 5.0, (2.3, 0.5, 0.0))
+    near = _obs([0.4, 0.6, 1.5, CLEAR], 90.0, 5.0, (2.3, 0.5, 0.0))
     assert bug2.predict(near, st)[0][0] > 0.0  # too close: away
     lost = _obs([CLEAR, CLEAR, CLEAR, CLEAR], 90.0, 5.0, (2.3, 0.5, 0.0))
     assert bug2.predict(lost, st)[0][0] == -1.0  # lost: round the corner at the top rate
@@ -113,7 +113,7 @@ def test_the_wall_law(bug2):
 
 def test_a_door_on_the_wall_side_is_turned_into(bug2):
     st = _following(bug2)
-    along = _obs([0.5, 0.7, 1.5, CLEAR], 90.0, 5.0, (2.3, 0.5, 0.0))
+    along = _obs([0.5, 0.6, 1.5, CLEAR], 90.0, 5.0, (2.3, 0.5, 0.0))
     _, st = bug2.predict(along, st)
     door = _obs([0.5, 1.4, 1.5, CLEAR], 90.0, 5.0, (2.3, 0.5, 0.0))  # the front ray passed a jamb
     action, st = bug2.predict(door, st)
@@ -147,7 +147,7 @@ def test_the_loop_guard_drives_at_the_goal_and_switches_side(bug2):
     _, st = bug2.predict(_obs([0.5, 1.5, 1.5, CLEAR], -60.0, 6.0, (1.0, 1.5, 0.0)), st)
     assert st[0, B._MODE] == B.MODE_GO and st[0, B._NEXT_SIDE] == 1.0 and st[0, B._LOOPS] == 1
     # the next hit follows the other side whatever the side rule says
-    _, st = bug2.predict(_obs([2.0, 0.5, 0.55, 2.0], 0.0, 6.0, (1.0, 1.5, 0.0)), st)
+    _, st = bug2.predict(_obs([2.0, 0.4, 0.48, 2.0], 0.0, 6.0, (1.0, 1.5, 0.0)), st)
     assert st[0, B._MODE] == B.MODE_FOLLOW and st[0, B._SIDE] == 1.0
     assert st[0, B._NEXT_SIDE] == 0.0
 

@@ -6,35 +6,36 @@ the m-line again at a point nearer the goal than the hit point, then leaves the 
 and drives along the m-line again (docs/design.md section 4c). It is complete for a point
 robot with perfect sensing; on a P2-DX with eight sonars it lives or dies by its wall
 following. This one reads the fused task's observation (the four sonar groups, the goal's
-bearing and distance) with the odometry pose appended (:func:`wrap_env`,
-:class:`~facl_nav.envs.wrappers.PoseObservation`) and sends the fused task's continuous
+bearing theta_Rb and distance rho_b) with the odometry pose appended (:func:`wrap_env`,
+:class:`~facl_nav.envs.wrappers.PoseObservation`), and sends the fused task's continuous
 action: a rotation in [-20, 20] deg/s. The translation is the env's frontal law (0 at
-0.25 m in front, 350 mm/s from 1 m), so in the open the robot turns on a circle of about
-1 m radius and only slows, and turns tighter, where something is close ahead.
+0.25 m in front, 350 mm/s from 1 m): in the open the robot turns on a circle of about 1 m
+radius, and it turns tighter only where something is close ahead.
 
 Motion to goal (``go`` mode)
-    Steer at the goal, proportionally (``gain`` deg/s per degree of goal bearing,
-    saturated at 20 deg/s): from a leave point, which lies on the m-line, that is the
-    m-line. With ``lookahead_m`` the robot instead steers back onto the m-line, at the point
-    ``lookahead_m`` ahead of its projection on it. A *hit* is a front group under
-    ``front_hit_m`` while the robot faces the goal (within ``hit_bearing_deg``).
+    Steer at the goal, proportionally (``gain`` deg/s per degree of bearing, saturated at
+    20 deg/s). From a leave point, which is on the m-line, that drives along the m-line;
+    with ``lookahead_m`` the robot steers back onto the m-line instead, at the point that
+    far ahead of its projection on it (1.5 m: 90 | 60 against 91 | 63, see the constants).
+    A *hit* is a front group under ``front_hit_m`` in the way to the goal (below).
 
 Boundary following (``follow`` mode)
     The side is chosen at the hit (``turn``): by default the robot turns away from the
-    nearer side (the nearer of :func:`~facl_nav.envs.tasks.side_distances`), so that the
-    turn is the short one; on a tie (within :data:`SIDE_TIE_M`) towards the goal's side;
-    the wall is then kept on the other side. The wall law, in order:
+    nearer side (the nearer of :func:`~facl_nav.envs.tasks.side_distances`), the short
+    turn; on a tie (within :data:`SIDE_TIE_M`) towards the goal's side, left on a goal dead
+    ahead. The wall is then kept on the other side. The wall law, first match:
 
+    * a door on the wall's side (the *door manoeuvre*): when the front group on the wall's
+      side jumps up by more than ``door_jump_m`` in one step while the side group still sees
+      the wall, its rays have passed the near jamb of an opening; the robot turns towards
+      the wall at the top rate through ``turn_in_deg``, turning away instead while the side
+      group reads under ``turn_in_side_m`` (the jamb), and gives the turn up if the front
+      closes under ``turn_in_front_m``. Without it the robot drives past the doors: the side
+      group (two 30 degree beams, at 50 and 90 degrees) sees about 1.1 m of wall at 0.5 m,
+      so it never loses the wall over a door of 0.8-1.1 m, and turning once it is lost is
+      too late on a 1 m turning circle;
     * front blocked (a front group under ``front_block_m``): turn away from the wall at the
       top rate (an inner corner, a wall across);
-    * a door on the wall's side: when the front group on the wall's side jumps up by more
-      than ``door_jump_m`` in one step while the side group still sees the wall, its rays
-      have passed the near jamb of an opening; the robot turns towards the wall at the top
-      rate for ``turn_in_deg``, turning away only if the side group reads under
-      ``turn_in_side_m`` (the jamb) and giving the turn up if the front closes under
-      ``turn_in_front_m``. Without it the robot drives past every door under 1.1 m: the
-      side group (two beams, 30 degrees each) sees 1.1 m of wall at 0.5 m and never loses it
-      over a door, and turning only once it is lost is too late on a 1 m turning circle;
     * wall lost (the side group over ``wall_lost_m``): turn towards the wall at the top
       rate, to round an outer corner;
     * otherwise a PD law on the side group: ``kp`` deg/s per m of error from ``wall_m``
@@ -43,45 +44,57 @@ Boundary following (``follow`` mode)
       not differentiated.
 
 Leaving the boundary
-    * Bug2's rule: the m-line is met (the robot is within ``mline_tol_m`` of it, or crossed
-      it since the last step) at least ``away_m`` from the hit point, the goal is at least
+    * Bug2's rule: the m-line is met (the robot within ``mline_tol_m`` of it, or across it
+      since the last step) at least ``away_m`` from the hit point, the goal is at least
       ``leave_margin_m`` nearer than at the hit point, and the way to the goal is free: the
-      sonar groups that cover the goal's bearing read more than the goal's distance or
-      ``leave_free_m`` (a goal out of their view, behind, counts as free on the side away
-      from the wall);
-    * a goal in view: the groups that cover the goal's bearing read more than its
-      distance plus ``goal_margin_m``, and it is nearer than at the hit point: drive at it
-      (in ``go`` mode as well, where such a goal is never a hit).
+      sonar groups covering the goal's bearing (:data:`GROUP_COVER_DEG`) read more than
+      min(goal distance, ``leave_free_m``); a goal outside their view (behind) counts as
+      free on the side away from the wall;
+    * a goal in view (the groups covering its bearing read more than its distance plus
+      ``goal_margin_m``) nearer than at the hit point: drive at it. Such a goal is in
+      ``go`` mode never a hit either: an obstacle beyond the goal is not in the way.
 
-Robustness, each measured on the tuning maps (seeds 200000-200099, none an evaluation seed)
-    * Goal first: an obstacle beyond a goal in view is not a hit (above).
-    * Facing first: an obstacle ahead while the goal is more than ``hit_bearing_deg`` off the
-      heading is not on the way to it (the robot is still turning from its start heading, on
-      a 1 m circle): the robot turns on to the goal and records no hit. Without it, a start
-      facing a wall made that wall the hit, and the boundary it led to never met the m-line.
-    * Side safety: a side group under ``side_safe_m`` on a side the robot is not following
-      turns the robot away from it at the top rate (in ``go`` mode on both sides, the
-      goal-in-view steering included).
-    * Loop guard: a closed loop on the boundary without a leave (the robot back within
-      ``return_m`` of the hit point after being ``away_m`` from it, or its heading turned by
-      more than ``loop_turn_deg`` in all since the hit) means the leave point was missed
-      (sonar and a 1 m turning circle make the followed boundary differ from the true one,
-      and the robot may have slipped to another obstacle): Bug2 would declare the goal
-      unreachable; this one drives at the goal again and, at its next hit, follows the other
-      side.
+Robustness, each added for a failure seen on the tuning maps (the constants' comments have
+the measurements):
 
-The policy state of an episode (:data:`STATE_FIELDS`, one row of ``STATE_WIDTH`` numbers)
-holds the mode, the m-line's start and the goal in the odometry frame (drawn from the pose
-and from theta_Rb, rho_b at the episode's first step), the hit point and its goal distance,
-the followed side, and the guards' memory; SB3's ``predict(obs, state, episode_start)``
-carries it, one row per episode (:class:`~facl_nav.evaluation.AgentPolicy`).
+* In the way only: a front group under ``front_hit_m`` is a hit only if a group covering
+  the goal's bearing reads under ``front_hit_m`` too (the obstacle is between the robot and
+  the goal) and the goal is within ``hit_bearing_deg`` of the heading. Otherwise the robot
+  turns towards the goal at the top rate (the goal's side is the open one; the frontal law
+  has slowed it, so the turn is tight) and records no hit. Without it a start facing a
+  wall, or an obstacle brushed on the way, became the hit, and the boundary it led to
+  (often the map's outer wall) never met the m-line.
+* Orbit guard: a goal inside the circle the robot turns on at the top rate and its present
+  speed cannot be reached by turning at it, and a proportional turn at it circles it for
+  ever; the robot drives straight on until the circle reaches it (within the task's goal
+  radius), then turns. It removed the one such failure seen; on the final tuning runs it
+  changes nothing measurable.
+* Side safety: a side group under ``side_safe_m`` on a side the robot is not following (in
+  ``go`` mode either side, the goal-in-view steering included) turns the robot away from it
+  at the top rate. Without it the robot grazed obstacles while steering at a goal in view.
+* Loop guard: a closed loop on the boundary without a leave (back within ``return_m`` of
+  the hit point after being ``away_m`` from it, or the heading turned by more than
+  ``loop_turn_deg`` in all since the hit: a loop round an obstacle is 360 degrees plus the
+  turn at the hit, up to 180) means the leave point was missed: sonar and a 1 m turning
+  circle make the followed boundary differ from the true one, and the robot may slip from
+  the hit obstacle to a neighbour through a gap. Bug2 would declare the goal unreachable
+  (every goal here is reachable); this one drives at the goal again and follows the other
+  side at its next hit.
+
+The policy state of an episode (:data:`STATE_FIELDS`, a row of :data:`STATE_WIDTH` numbers)
+holds the mode, the m-line's start and the goal in the odometry frame (from the pose and
+theta_Rb, rho_b at the episode's first step), the hit point and its goal distance, the
+followed side, and the memory of the door manoeuvre, the wall law's derivative and the
+guards. SB3's ``predict(obs, state, episode_start)`` carries it, one row per episode
+(:class:`~facl_nav.evaluation.AgentPolicy` does so in the batched evaluation).
 
 Usage::
 
     env = wrap_env(gym.make("facl_nav/IndoorNavigation-v1"))
     bug2 = Bug2(env)
     obs, _ = env.reset(seed=0)
-    action, state = bug2.predict(obs)                      # the first step: a fresh state
+    action, state = bug2.predict(obs)  # state None: a fresh row, the m-line drawn now
+    obs, *_ = env.step(action)
     action, state = bug2.predict(obs, state, episode_start=[False])
 """
 
@@ -105,62 +118,67 @@ from facl_nav.envs.tasks import (
 )
 from facl_nav.envs.wrappers import POSE_OBSERVATION_NAMES, PoseObservation
 
-# --- constants (m, deg, deg/s). Unless said otherwise, measured on the tuning maps (seeds
-# 200000-200099: FusedNavigation-v1 random maps and IndoorNavigation-v1 floors, 100 each;
-# about +-5 points of noise at 100 episodes): every other value tried within the range
-# given did as well or worse. -------------------------------------------------------------
-#: A front group under this (m) while facing the goal is a hit. The reactive rule's front
-#: distance; 0.5 and 0.7 m: no better on the maps (0.7 m: -10 points on the random maps).
-FRONT_HIT_M = 0.6
+# --- constants (m, deg, deg/s) ------------------------------------------------------------
+# Measured on the tuning maps, seeds 200000-200099 (none an evaluation seed): 100 episodes
+# of FusedNavigation-v1 (random maps) and 100 of IndoorNavigation-v1 each. With these
+# values Bug2 reaches 91 % | 63 % of them (random | indoor; SPL 0.75 | 0.41; no collision).
+# A change of 4 points or less is within the noise of 100 episodes; "x | y" below is the
+# success with the one value changed.
+#: A front group under this (m), in the way to the goal, is a hit (0.4: 89 | 62; 0.6, the
+#: reactive rule's: 93 | 61).
+FRONT_HIT_M = 0.5
 #: In boundary following, a front group under this (m) turns the robot away from the wall;
-#: as the hit, so that the robot turns away at once after a hit. 0.5 m: no better.
-FRONT_BLOCK_M = 0.6
+#: kept equal to FRONT_HIT_M, so that a hit turns away at once (changed with it above).
+FRONT_BLOCK_M = 0.5
 #: Set distance (m) of the side group in boundary following: about 0.39 m of clearance
-#: (the side sonars are 0.136 m off the centre, the robot is a 0.25 m circle). 0.4 and
-#: 0.6 m: no better.
+#: (the side sonars are 0.136 m off the centre, the robot a 0.25 m circle). 0.4: 90 | 61;
+#: 0.6: 90 | 58.
 WALL_M = 0.5
-#: The side group over this (m) means the wall is lost (an outer corner). 0.9 m: no better.
+#: The side group over this (m): the wall is lost (an outer corner). 0.9: 91 | 65.
 WALL_LOST_M = 1.2
-#: PD gains of the wall law: deg/s per m of distance error (80: 20 deg/s at 0.25 m off;
-#: 50 and 120: no better) and deg/s per m/s of the reading's rate (0, 30, 60: within noise).
+#: PD gains of the wall law: deg/s per m of error (80: the top rate at 0.25 m off; 50:
+#: 89 | 62) and deg/s per m/s of the reading's rate (0: 90 | 61).
 KP_DEG_S_PER_M = 80.0
 KD_DEG_S_PER_M_S = 30.0
-#: A side reading changing faster than this (m/s) saw a new surface: the robot moves at
-#: most 0.35 m/s, so faster is not motion and is left out of the derivative.
+#: A side reading changing faster than this (m/s) saw another surface: the robot moves at
+#: most 0.35 m/s, so the change is not motion and is left out of the derivative.
 MAX_WALL_RATE_M_S = 0.5
-#: Steering gain towards the goal (deg/s of rotation per degree of bearing): the rule's.
+#: Steering gain towards the goal (deg/s per degree of bearing), the reactive rule's.
 GAIN = 1.0
-#: A side group under this (m) on a side not followed turns the robot away (0.25 and
-#: 0.45 m: no better).
+#: Side safety (module docstring): a side group under this (m). 0.25: 89 | 62 with 1 % of
+#: collisions each; without side safety 88 | 61 with 2 % each.
 SIDE_SAFE_M = 0.35
-#: A goal in view is this much (m) nearer than the groups that cover its bearing (0.3 m:
-#: no better).
+#: A goal is in view when the groups covering its bearing read this much (m) past it (0.3:
+#: 90 | 62).
 GOAL_MARGIN_M = 0.15
-#: The m-line is met within this distance (m) of it (0.4 m: within noise).
-MLINE_TOL_M = 0.15
-#: A leave point is this much (m) nearer the goal than the hit point (0.1 and 0.6 m: the
-#: same).
+#: The m-line is met within this distance (m) of it: the robot, on a 1 m turning circle,
+#: meets it at a slant (0.15: 88 | 67).
+MLINE_TOL_M = 0.4
+#: A leave point is this much (m) nearer the goal than the hit point (0.1: 91 | 63).
 LEAVE_MARGIN_M = 0.3
-#: Bug2 leaves only if the groups towards the goal read over min(goal distance, this) (m).
+#: Bug2 leaves only if the groups towards the goal read over min(goal distance, this) (m)
+#: (2 m: 89 | 61).
 LEAVE_FREE_M = 1.0
-#: Obstacles ahead are hits only while the goal is within this bearing (deg) of the heading
-#: (20, 30, 45 and 90 deg: no better; without it the random maps lose about 5 points).
+#: An obstacle in the way is a hit only with the goal within this bearing (deg) of the
+#: heading (180, no limit: 91 | 58; the whole "in the way" rule off: 88 | 59).
 HIT_BEARING_DEG = 60.0
-#: The loop guard: away from the hit point means farther than AWAY_M (m), back means
-#: nearer than RETURN_M (m); a net turn over LOOP_TURN_DEG (deg) is a closed loop.
+#: The loop guard: away from the hit point is farther than AWAY_M (m), back is nearer than
+#: RETURN_M (m); a net turn over LOOP_TURN_DEG (deg) since the hit is a closed loop (360
+#: plus up to 180 at the hit). Without the net turn: 91 | 62.
 AWAY_M = 1.0
 RETURN_M = 0.5
 LOOP_TURN_DEG = 540.0
-#: The door manoeuvre (module docstring). The wall-side front group jumps by 0.3-0.5 m at a
-#: door's near jamb when following at 0.5 m; 0.2 m: within noise. Doors of 0.8, 1.0 and
-#: 1.3 m in a straight wall, at a corner and next to one are all passed (tests/test_bug2.py
-#: has one); without the manoeuvre none is, and the indoor floors fall from about 55 % to
-#: 20 %.
+#: The door manoeuvre (module docstring). Following at 0.5 m, the wall-side front group
+#: jumps by 0.3-1.5 m at a door's near jamb (0.2 m: 90 | 64). Doors of 0.8, 1.0 and 1.3 m
+#: in a straight wall, next to an inner corner and just after one are all passed (one of
+#: them in tests/test_bug2.py); without the manoeuvre (``turn_in_deg=0``) 80 | 23; a turn of
+#: 120 deg: 93 | 61.
 DOOR_JUMP_M = 0.3
 TURN_IN_DEG = 90.0
 TURN_IN_FRONT_M = 0.3
 TURN_IN_SIDE_M = 0.25
-#: Side distances (m) within this of each other are a tie for the choice of side.
+#: Side distances (m) within this of each other are a tie for the choice of side. The
+#: choice itself: "auto" as above; always "left": 80 | 50, always "right": 82 | 57.
 SIDE_TIE_M = 0.05
 #: The ways of choosing the side at a hit (``turn``): "auto" (module docstring), "left"
 #: (always turn left, the wall on the right) and "right".
@@ -186,28 +204,29 @@ STATE_WIDTH = len(STATE_FIELDS)
 #: mirror images on the left).
 GROUP_COVER_DEG = ((-105.0, -35.0), (-45.0, 5.0), (-5.0, 45.0), (35.0, 105.0))
 
-_PARAMS: dict[str, tuple[float, float, str]] = {
-    # name: (default, lowest allowed, unit); every one a finite number > lowest
-    "front_hit_m": (FRONT_HIT_M, 0.0, "m"),
-    "front_block_m": (FRONT_BLOCK_M, 0.0, "m"),
-    "wall_m": (WALL_M, 0.0, "m"),
-    "wall_lost_m": (WALL_LOST_M, 0.0, "m"),
-    "kp": (KP_DEG_S_PER_M, 0.0, "deg/s per m"),
-    "kd": (KD_DEG_S_PER_M_S, -1.0, "deg/s per m/s, >= 0"),
-    "gain": (GAIN, 0.0, "deg/s per deg"),
-    "side_safe_m": (SIDE_SAFE_M, 0.0, "m"),
-    "goal_margin_m": (GOAL_MARGIN_M, -1.0, "m, >= 0"),
-    "mline_tol_m": (MLINE_TOL_M, 0.0, "m"),
-    "leave_margin_m": (LEAVE_MARGIN_M, -1.0, "m, >= 0"),
-    "leave_free_m": (LEAVE_FREE_M, 0.0, "m"),
-    "hit_bearing_deg": (HIT_BEARING_DEG, 0.0, "deg, at most 180"),
-    "away_m": (AWAY_M, 0.0, "m"),
-    "return_m": (RETURN_M, 0.0, "m, less than away_m"),
-    "loop_turn_deg": (LOOP_TURN_DEG, 0.0, "deg"),
-    "door_jump_m": (DOOR_JUMP_M, 0.0, "m"),
-    "turn_in_deg": (TURN_IN_DEG, -1.0, "deg, >= 0 (0: no door manoeuvre)"),
-    "turn_in_front_m": (TURN_IN_FRONT_M, 0.0, "m"),
-    "turn_in_side_m": (TURN_IN_SIDE_M, 0.0, "m"),
+#: The parameters of :class:`Bug2` by name: (default, whether 0 is allowed, unit). Each
+#: is a finite number, > 0 (or >= 0 where 0 is allowed).
+PARAMETERS: dict[str, tuple[float, bool, str]] = {
+    "front_hit_m": (FRONT_HIT_M, False, "m"),
+    "front_block_m": (FRONT_BLOCK_M, False, "m"),
+    "wall_m": (WALL_M, False, "m"),
+    "wall_lost_m": (WALL_LOST_M, False, "m"),
+    "kp": (KP_DEG_S_PER_M, False, "deg/s per m"),
+    "kd": (KD_DEG_S_PER_M_S, True, "deg/s per m/s"),
+    "gain": (GAIN, False, "deg/s per deg"),
+    "side_safe_m": (SIDE_SAFE_M, False, "m"),
+    "goal_margin_m": (GOAL_MARGIN_M, True, "m"),
+    "mline_tol_m": (MLINE_TOL_M, False, "m"),
+    "leave_margin_m": (LEAVE_MARGIN_M, True, "m"),
+    "leave_free_m": (LEAVE_FREE_M, False, "m"),
+    "hit_bearing_deg": (HIT_BEARING_DEG, False, "deg, at most 180"),
+    "away_m": (AWAY_M, False, "m"),
+    "return_m": (RETURN_M, False, "m, less than away_m"),
+    "loop_turn_deg": (LOOP_TURN_DEG, False, "deg"),
+    "door_jump_m": (DOOR_JUMP_M, False, "m"),
+    "turn_in_deg": (TURN_IN_DEG, True, "deg; 0: no door manoeuvre"),
+    "turn_in_front_m": (TURN_IN_FRONT_M, False, "m"),
+    "turn_in_side_m": (TURN_IN_SIDE_M, False, "m"),
 }
 
 
@@ -217,13 +236,13 @@ def wrap_env(env: gym.Env) -> gym.Env:
     return PoseObservation(env)
 
 
-def _number(name: str, value: Any, low: float, unit: str) -> float:
-    """``value`` as a float, or a ValueError naming ``name``, the value and what is allowed."""
+def _number(name: str, value: Any, zero_ok: bool, unit: str) -> float:
+    """``value`` as a float, or a ValueError naming ``name``, the value and what is allowed:
+    a finite number > 0 (>= 0 if ``zero_ok``)."""
     ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
     number = float(value) if ok else math.nan
-    floor_ok = number >= 0.0 if low < 0.0 else number > low
-    if not (math.isfinite(number) and floor_ok):
-        bound = ">= 0" if low < 0.0 else f"> {low:g}"
+    if not (math.isfinite(number) and (number > 0.0 or (zero_ok and number == 0.0))):
+        bound = ">= 0" if zero_ok else "> 0"
         raise ValueError(f"{name} must be a finite number {bound} ({unit}), got {value!r}")
     return number
 
@@ -238,8 +257,10 @@ class Bug2:
         turn: the side chosen at a hit, one of :data:`TURNS`.
         lookahead_m: None (default) steers at the goal; a number (m, > 0) steers at the
             point that far ahead of the robot's projection on the m-line.
-        **params: the constants of the module docstring by name (each a finite number,
-            :data:`_PARAMS` lists them with their units and defaults).
+        **params: any of :data:`PARAMETERS` (their defaults are the module's constants of
+            the same name: ``front_hit_m`` is :data:`FRONT_HIT_M`, ``kp`` and ``kd`` are
+            :data:`KP_DEG_S_PER_M` and :data:`KD_DEG_S_PER_M_S`); an unknown name is a
+            TypeError, a bad value a ValueError naming it.
     """
 
     def __init__(
@@ -265,12 +286,12 @@ class Bug2:
             )
         if not isinstance(turn, str) or turn not in TURNS:
             raise ValueError(f"turn must be one of {TURNS}, got {turn!r}")
-        unknown = sorted(set(params) - set(_PARAMS))
+        unknown = sorted(set(params) - set(PARAMETERS))
         if unknown:
-            raise TypeError(f"unknown Bug2 parameters {unknown}; allowed: {sorted(_PARAMS)}")
+            raise TypeError(f"unknown Bug2 parameters {unknown}; allowed: {sorted(PARAMETERS)}")
         values = {
-            name: _number(name, params.get(name, default), low, unit)
-            for name, (default, low, unit) in _PARAMS.items()
+            name: _number(name, params.get(name, default), zero_ok, unit)
+            for name, (default, zero_ok, unit) in PARAMETERS.items()
         }
         if values["hit_bearing_deg"] > 180.0:
             raise ValueError(
@@ -281,7 +302,7 @@ class Bug2:
                 f"return_m ({values['return_m']} m) must be less than away_m ({values['away_m']} m)"
             )
         if lookahead_m is not None:
-            lookahead_m = _number("lookahead_m", lookahead_m, 0.0, "m, or None")
+            lookahead_m = _number("lookahead_m", lookahead_m, False, "m, or None")
         self.task = task
         self.turn = turn
         self.lookahead_m = lookahead_m
@@ -398,8 +419,9 @@ class Bug2:
         rot = side * (self.kp * (wall - self.wall_m) + self.kd * rate)
         return self._safe(max(-self.top, min(self.top, rot)), groups, side)
 
-    def _hit(self, groups: list[float], theta: float, rho: float, x: float, y: float,
-             st: np.ndarray) -> None:  # fmt: skip
+    def _hit(
+        self, groups: list[float], theta: float, rho: float, x: float, y: float, st: np.ndarray
+    ) -> None:
         """Start boundary following here."""
         st[_MODE] = MODE_FOLLOW
         st[_SIDE] = st[_NEXT_SIDE] if st[_NEXT_SIDE] != 0.0 else self.choose_side(groups, theta)
@@ -524,8 +546,6 @@ class Bug2:
             )
         batch, single = observation_batch(observation, self.observation_size)
         st = self._state(state, episode_start, len(batch))
-        fresh = st[:, _MODE] == MODE_FRESH
-        st[fresh] = 0.0
         actions = np.stack(
             [self.task.command_to_action(self.step_row(row, s), 0.0) for row, s in zip(batch, st)]
         )
