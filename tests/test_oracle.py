@@ -139,36 +139,25 @@ def test_batch_rows_are_independent():
     envs = [wrap_env(gym.make(FUSED)) for _ in range(3)]
     agent = Oracle(envs[0])
     batch = np.stack([env.reset(seed=100_000 + k)[0] for k, env in enumerate(envs)])
-    actions, state = agent.predict(batch, episode_start=np.ones(3, bool))
-    assert actions.shape == (3, 1) and state.shape == (3,)
-    for k, (row, action) in enumerate(zip(batch, actions)):
-        single, single_state = agent.predict(row)
+    actions, state = agent.predict(batch, state="s", episode_start=np.ones(3, bool))
+    assert actions.shape == (3, 1) and state == "s"
+    for row, action in zip(batch, actions):
+        single, _ = agent.predict(row)
         assert single.shape == (1,) and single[0] == action[0]
-        assert single_state.tolist() == [state[k]]
-    reordered, reordered_state = agent.predict(batch[::-1], state[::-1])
+    reordered, _ = agent.predict(batch[::-1])
     assert np.array_equal(reordered, actions[::-1])
-    assert np.array_equal(reordered_state, state[::-1])
 
 
-def test_the_safety_layer_commits_to_the_free_way_round():
-    """Held at a wall with its carrot on the right and the right unsafe, the oracle turns
-    left, and keeps turning left while it creeps, until its pure pursuit turns left too or
-    it is free to drive; standing still is no way out."""
+def test_the_safety_layer_keeps_the_nearest_safe_turn():
     agent = Oracle(wrap_env(gym.make(FUSED)))
     h = agent.horizon_s
+    assert agent._safe(0.6, np.full(len(CANDIDATES), h)) == 0.6
     right_unsafe = np.array([1.0, 1.2, 1.5, 2.9, h, h, h, h, h])
-    # Held (v < CREEP_M_S): no rotation is excluded, so the nearest safe turn is +0.25.
-    assert agent._safe(-1.0, right_unsafe, held=True, free=False, committed=0.0) == (0.25, 1.0)
-    assert agent._safe(-1.0, right_unsafe, held=False, free=False, committed=0.0) == (0.0, 0.0)
-    # All safe again: committed left, a right turn is not taken until the robot is free.
-    all_safe = np.full(len(CANDIDATES), h)
-    assert agent._safe(-1.0, all_safe, held=False, free=False, committed=1.0) == (0.25, 1.0)
-    assert agent._safe(-1.0, all_safe, held=False, free=True, committed=1.0) == (-1.0, 0.0)
-    assert agent._safe(0.6, all_safe, held=False, free=False, committed=1.0) == (0.6, 0.0)
+    assert agent._safe(-1.0, right_unsafe) == 0.0
+    assert agent._safe(-0.1, right_unsafe) == 0.0  # -0.25 below it is not safe
+    assert agent._safe(0.3, right_unsafe) == 0.3  # both neighbours safe
     # Nothing safe: the candidate that touches last.
-    assert agent._safe(0.0, np.linspace(0.1, 0.9, 9), held=False, free=True, committed=0.0)[
-        0
-    ] == pytest.approx(1.0)
+    assert agent._safe(0.0, np.linspace(0.1, 0.9, 9)) == 1.0
 
 
 def test_bad_input():
@@ -197,11 +186,6 @@ def test_bad_input():
     obs[0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         agent.predict(obs)
-    obs, _ = env.reset(seed=0)
-    with pytest.raises(ValueError, match="state"):
-        agent.predict(obs, state="s")
-    with pytest.raises(ValueError, match="episode_start"):
-        agent.predict(obs, episode_start=[True, False])
 
 
 def test_the_oracle_reaches_the_office_goal():

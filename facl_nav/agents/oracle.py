@@ -9,8 +9,7 @@ paper's observation.
 The harness builds an agent from one env and evaluates it on others, calling
 ``agent.predict(obs)`` with observations only; so the map reaches the oracle through the
 observation of a wrapped env, :class:`PlannedPath` (``wrap_env(env)``), and :class:`Oracle`
-is an SB3-shaped policy of that observation whose state (``predict``'s ``state``, which the
-evaluation carries from step to step) is one turn direction per row.
+is a plain SB3-shaped policy of that observation, with no state.
 
 Planner (:func:`plan_path`, at reset, and again when the robot strays):
 
@@ -23,8 +22,9 @@ Planner (:func:`plan_path`, at reset, and again when the robot strays):
    there is room the path keeps away from walls (room to turn, since the robot cannot slow
    for a turn); where there is none (a 0.8 m door) it takes the middle, and no passage the
    radius grid has is closed. (The alternative, a grid inflated 0.35-0.45 m with a fallback
-   to the radius grid, closes every door under 0.7-0.9 m, so on the floors it falls back
-   to the shortest path, jambs grazed, at the places that need the room most.)
+   to the radius grid, closes every door under 0.7-0.9 m, so on the floors it would fall
+   back, at the places that need the room most, to the plain shortest path, which drives
+   76 % of the tuning floors (below); not measured itself.)
 2. The cells are pulled taut into waypoints: from each kept point, the farthest later cell
    whose straight segment keeps a clearance of ``min(PULL_CLEARANCE_M, the lowest clearance
    of the cells it replaces) - PULL_TOLERANCE_M`` (exact segment-to-wall distance) and
@@ -42,8 +42,8 @@ Follower (the observation of :class:`PlannedPath`, the action of :class:`Oracle`
   at the top rotation;
 * the lookahead follows the speed, ``L = clip(LOOKAHEAD_TIME_S * v, MIN_LOOKAHEAD_M,
   MAX_LOOKAHEAD_M)``, so it is curvature-aware through the only speed control the task
-  has: at the top speed it is 1.2 m, beyond the 1 m turning radius (a nearer carrot asks
-  for curvatures the 20 deg/s cannot give and the robot overshoots); where the frontal law
+  has: at the top speed it is 1.05 m, the 1 m turning radius (a nearer carrot asks for
+  curvatures the 20 deg/s cannot give and the robot overshoots); where the frontal law
   slows the robot (a wall ahead: a door, a corner, a dead end) the carrot comes in to 0.4 m
   and the robot takes the turn close;
 * turning on the spot: with the translation under :data:`CREEP_M_S` (the frontal law
@@ -56,14 +56,13 @@ Follower (the observation of :class:`PlannedPath`, the action of :class:`Oracle`
   own model: on 40 floors x 5 rotations held 6 s from the start, the rollout and the env
   touched at the same step 200 times out of 200. The agent keeps the pure-pursuit rotation
   if both candidates around it are safe for the whole horizon, else takes the safe
-  candidate nearest it, else the one that touches last. Overriding, it commits to the
-  turn's direction (its state) until the pure pursuit is safe and turns that way, or is
-  safe and the frontal law lets the robot drive at :data:`FREE_M_S`; and with the robot
-  held by the frontal law, standing still does not count as safe. Without these, a robot
-  started against a jamb or wedged under a desk turned on the spot one way, crept, turned
-  back, and timed out (two of the 300 tuning floors and offices). (The sonar groups would be a
-  weaker safety layer: they see nothing behind 90 degrees, miss thin jambs between rays,
-  and the jambs they see are where the path must go. Not measured.)
+  candidate nearest it, else the one that touches last. The sonar groups would be a
+  weaker safety layer (they see nothing beyond 90 degrees, miss thin jambs between rays,
+  and the jambs they see are where the path must go; not measured). Two additions were
+  measured and left out: committing to the override's turn direction until the pure
+  pursuit agrees (so as not to swing back into a trap the horizon no longer sees) cost 4
+  more timeouts in 400 tuning episodes; not counting "no rotation" as safe while the
+  frontal law holds the robot (a stop that is safe for ever) changed nothing in 500;
 * replanning: a new path from where the robot is when it strays more than
   :data:`REPLAN_CROSS_TRACK_M` from the path or a wall stands between it and its carrot
   (the start's turning circle, or the safety layer, took it off), at most once every
@@ -74,17 +73,28 @@ carrot's bearing (rad, robot frame, + left) and distance (m), the signed cross-t
 distance (m, + when the robot is left of the path), the path length still to go (m), and
 the safe time (s, in [0, horizon]) of each candidate rotation.
 
-Tuning (seeds 200000-200099 of FusedNavigation-v1 and IndoorNavigation-v1, 100 episodes
-each; success first, then SPL; each constant below says what was measured). Success was
-100 % on both families for every value tried near the chosen ones, so SPL chose; the
-ingredients, each removed alone (floors / clutter, success): no costmap (the plain
-shortest path: weight 0, pull 0.25 m) 76 % / 93 %, no safety layer 98 % / 100 %, no
-replanning 98 % / 97 %, the pure pursuit alone (neither) 94 % / 97 %.
+Tuning: seeds 200000-200099 of FusedNavigation-v1 (clutter) and IndoorNavigation-v1
+(floors), 100 episodes each, success first and SPL second (the constants below say what
+was measured); then 400 episodes (those, 200100-200199 of the floors and 200000-200099 of
+the office with random starts and goals) between the two best settings, where success
+chose the preferred clearance 1.0 m and lookahead 3 s (399 of 400) over 0.7 m and 4 s (398,
+but SPL +0.02). The ingredients, each removed alone (floors / clutter success, 100
+episodes): no costmap (the plain shortest path: weight 0, pull 0.25 m) 76 % / 93 %, no
+safety layer 98 % / 100 %, no replanning 98 % / 97 %, neither (the pure pursuit alone on
+the costmap's path) 94 % / 97 %.
 
-Measured on the evaluation seeds 100000-100099 (the report of the oracle has the
-commands): FusedNavigation-v1 random maps 100 % (SPL 0.93), the office 100 %,
-IndoorNavigation-v1 floors 100 % (SPL 0.93), no collision. The action screen
-(``benchmarks/screens/oracle_action_screen.py``) varies the action limits.
+Measured on the evaluation seeds 100000-100099 (``run_episodes`` with ``batch_policy``,
+SPL by ``default_shortest_path_fn``): FusedNavigation-v1's random maps 100 % (no
+collision, no timeout; SPL 0.914, 27.0 s to the goal), its office (one fixed start and
+goal: every seed the same episode) 100 % (SPL 0.998, 73.2 s) and with random starts and
+goals (``randomize=True``, 1500 steps) 99 % (a timeout; SPL 0.855), IndoorNavigation-v1's
+floors 100 % (SPL 0.902, 53.3 s). On the floors the pure pursuit alone gets 87 % (5 %
+collisions, 8 % timeouts): under the 20 deg/s a map-knowing controller needs more than a
+path follower, but not more rotation. The action screen
+(``benchmarks/screens/oracle_action_screen.py``,
+``benchmarks/results/screens/oracle_action.jsonl``) varies the action limits: the oracle
+stays at 100 % from 20 to 60 deg/s with either law (SPL 0.90 to 0.95), the pure pursuit
+alone rises to 95-97 %.
 
 Usage, with Stable-Baselines3's ``predict`` shape::
 
@@ -117,14 +127,15 @@ from facl_nav.envs.tasks import (
 )
 
 # --- planner ------------------------------------------------------------------------------
-#: Clearance (m) under which a cell costs more to cross. Tuning SPL (floors / clutter), all
-#: at 100 % success but where said: 0.5 m 0.958 / 0.927 (99 %: a timeout), 0.7 m
-#: 0.946 / 0.928, 1.0 m 0.927 / 0.912, 1.3 m - / 0.895. 0.7 m: the best with every
-#: episode a success, one step from the cliff (no costmap: 76 % of floors).
-PREFERRED_CLEARANCE_M = 0.7
+#: Clearance (m) under which a cell costs more to cross: about the turning radius at the
+#: top speed. Tuning SPL (floors / clutter; 100 % success but where said): 0.5 m 0.958 /
+#: 0.927 (clutter 99 %), 0.7 m 0.946 / 0.928, 1.0 m 0.927 / 0.912, 1.3 m - / 0.895. 1.0 m
+#: won the 400-episode check against 0.7 m (module docstring).
+PREFERRED_CLEARANCE_M = 1.0
 #: Extra cost per unit of length of a cell at the robot's radius from a wall (it falls
-#: quadratically to 0 at PREFERRED_CLEARANCE_M). Clutter SPL at 1.0 m preferred: weight 1
-#: 0.932, 4 0.912, 10 0.891; kept at 4 (measured with 1.0 m, not again with 0.7 m).
+#: quadratically to 0 at PREFERRED_CLEARANCE_M). Clutter SPL (100 % success): weight 1
+#: 0.932, 4 0.912, 10 0.891; 4 kept, as the floors' narrow places need the cost (weight 0:
+#: 76 % of floors), and 1 was not measured on floors.
 CLEARANCE_WEIGHT = 4.0
 #: Clearance (m) the taut path keeps where the A* path had it (the pure pursuit cuts
 #: corners). Clutter SPL: 0.4 m 0.920 (but 2.6 s slower), 0.6 m 0.912, 0.8 m 0.906.
@@ -133,13 +144,15 @@ PULL_CLEARANCE_M = 0.6
 PULL_TOLERANCE_M = 0.05
 
 # --- follower -----------------------------------------------------------------------------
-#: Lookahead (m) per m/s of translation, capped by MAX_LOOKAHEAD_M from 0.3 m/s. Tuning SPL
-#: (floors / clutter) with a 1.0 m preferred clearance: 2 s 0.906 / 0.901, 3 s 0.927 /
-#: 0.912, 4 s 0.934 / 0.915; with 0.7 m, 4 s 0.949 / 0.931 (the defaults).
-LOOKAHEAD_TIME_S = 4.0
+#: Lookahead (m) per m/s of translation: 1.05 m at the top speed, the turning radius at
+#: 20 deg/s. Tuning SPL (floors / clutter, 100 % success): 2 s 0.906 / 0.901, 3 s 0.927 /
+#: 0.912, 4 s 0.934 / 0.915; with a 0.7 m preferred clearance 4 s 0.949 / 0.931, which
+#: lost the 400-episode check (module docstring).
+LOOKAHEAD_TIME_S = 3.0
 #: Shortest and longest lookahead (m). 0.4 m keeps the carrot outside the footprint (0.25
-#: m) when the frontal law stops the robot; 1.2 m is the turning radius and a bit. Clutter
-#: SPL with 3 s: a 0.8 m cap 0.907, 1.2 m 0.912, 1.6 m 0.912 (3 s x 0.35 m/s = 1.05 m).
+#: m) when the frontal law stops the robot; 1.2 m is the turning radius and a bit (it binds
+#: only for a lookahead_time above 3.4 s: 3 s x 0.35 m/s = 1.05 m). Clutter SPL: a 0.8 m
+#: cap 0.907, 1.2 m 0.912, 1.6 m 0.912.
 MIN_LOOKAHEAD_M = 0.4
 MAX_LOOKAHEAD_M = 1.2
 #: Projection window (m) behind and ahead of the last projection on the path (chosen: 2 m
@@ -151,12 +164,6 @@ PROJECTION_AHEAD_M = 2.0
 #: not tuned.
 HEADING_GAIN = 1.5
 CREEP_M_S = 0.05
-#: The translation (m/s, the frontal law's at 0.68 m) from which the robot counts as free to
-#: drive: the safety layer's commitment to a turn direction may end (Oracle._safe). Chosen
-#: from the two deadlocks of the tuning seeds it breaks (a start against a door's jamb,
-#: one wedged under a desk), each of which cycled between turning in place one way and
-#: creeping back the other.
-FREE_M_S = 0.2
 #: Replanning: the cross-track distance (m) at which the robot has left the path, and the
 #: fewest steps between two plans (a plan of a 20 x 20 m floor costs about 0.1 s). Chosen;
 #: replanning on these triggers is worth 2 points of floors and 3 of clutter (above).
@@ -200,8 +207,10 @@ class ActionLimits:
     ``top_mm_s * clip((front - stop_m) / (full_m - stop_m), 0, 1) * (1 - turn_slowdown *
     |rotation| / top_rotation)`` with ``front`` the nearer front sonar group (m).
 
-    The v1 tasks have ``turn_slowdown`` 0 (the frontal law alone); the action screen
-    (``benchmarks/screens/oracle_action_screen.py``) gives its throwaway task another.
+    Read from the task (:meth:`of`): its rotations, and ``turn_slowdown`` where the task
+    has one (TaskConfig's option; 0 in v1, the frontal law alone), so the pure pursuit and
+    the safety layer's model follow any action variant
+    (``benchmarks/screens/oracle_action_screen.py``).
     """
 
     top_rot_deg_s: float
@@ -582,16 +591,10 @@ class Oracle:
         env: the env wrapped by :func:`wrap_env` (its task must have a goal).
         heading_gain: turn-on-the-spot gain (rad/s per rad of carrot bearing).
         safety: use the safety layer's safe times (False: pure pursuit alone).
-        commit: hold the safety layer's turn direction (:meth:`_safe`; False: each step
-            afresh, the state stays 0).
     """
 
     def __init__(
-        self,
-        env: gym.Env,
-        heading_gain: float = HEADING_GAIN,
-        safety: bool = True,
-        commit: bool = True,
+        self, env: gym.Env, heading_gain: float = HEADING_GAIN, safety: bool = True
     ) -> None:
         task = getattr(env.unwrapped, "task", None)
         if not isinstance(task, Task):
@@ -616,17 +619,14 @@ class Oracle:
         self.task = task
         self.heading_gain = float(heading_gain)
         self.safety = bool(safety)
-        self.commit = bool(commit)
         self.limits = ActionLimits.of(task)
         self.task_size = planned.task_size
         self.horizon_s = planned.horizon_s
         self._fractions = np.array(CANDIDATES)
         self._dim = self.task_size + len(PLAN_OBSERVATION_NAMES)
 
-    def fraction(self, obs: np.ndarray, committed: float = 0.0) -> tuple[float, float]:
-        """The rotation, a fraction of the top rotation in [-1, 1], for one observation, and
-        the turn direction the safety layer is committed to after it (+1 left, -1 right, 0
-        none); ``committed`` is that direction after the previous step."""
+    def fraction(self, obs: np.ndarray) -> float:
+        """The rotation, a fraction of the top rotation in [-1, 1], for one observation."""
         n, lim = self.task_size, self.limits
         top_w = math.radians(lim.top_rot_deg_s)
         v0 = lim.translation_m_s(min(obs[1], obs[2]), 0.0)
@@ -639,45 +639,22 @@ class Oracle:
             if abs(spot) > abs(a):
                 a = spot
         if not self.safety:
-            return a, 0.0
+            return a
         safe_times = np.asarray(obs[n + 4 : n + 4 + len(CANDIDATES)], dtype=np.float64)
-        return self._safe(
-            a, safe_times, held=v0 < CREEP_M_S, free=v0 >= FREE_M_S, committed=committed
-        )
+        return self._safe(a, safe_times)
 
-    def _safe(
-        self, a: float, safe_times: np.ndarray, held: bool, free: bool, committed: float
-    ) -> tuple[float, float]:
-        """The safety layer's choice (module docstring) and the direction it commits to.
-
-        ``a`` if both candidates around it are safe for the horizon; else the safe
-        candidate nearest it, among those turning the committed way if any (so that it
-        does not swing back into the state it turned out of); else the one that touches
-        last. A commitment ends when ``a`` is safe and turns the committed way, or is safe
-        and the robot is ``free`` (the frontal law lets it drive at FREE_M_S or more):
-        turning on the spot or creeping, the robot keeps turning the free way round to its
-        carrot rather than back into a trap its horizon no longer sees. While the frontal
-        law holds it (``held``), no rotation is not safe: it goes nowhere, and a stop that
-        stays safe for ever is a deadlock."""
-
+    def _safe(self, a: float, safe_times: np.ndarray) -> float:
+        """The safety layer's choice: ``a`` if both candidates around it are safe for the
+        whole horizon, else the safe candidate nearest it, else (none safe) the one that
+        touches last."""
         ok = safe_times >= self.horizon_s - 1e-6
         fr = self._fractions
-        if held:
-            ok &= fr != 0.0
         i = int(np.searchsorted(fr, a))
-        nominal_ok = ok[max(i - 1, 0)] and ok[min(i, len(fr) - 1)] and not (held and a == 0.0)
-        if nominal_ok and (not committed or free or np.sign(a) == committed):
-            return a, 0.0
-        if ok.any():
-            same = ok & (np.sign(fr) == committed) if committed else ok
-            choice = same if same.any() else ok
-        else:
-            choice = safe_times >= safe_times.max() - 1e-9
+        if ok[max(i - 1, 0)] and ok[min(i, len(fr) - 1)]:
+            return a
+        choice = ok if ok.any() else safe_times >= safe_times.max() - 1e-9
         idx = np.flatnonzero(choice)
-        pick = float(fr[idx[np.argmin(np.abs(fr[idx] - a))]])
-        if not self.commit:
-            return pick, 0.0
-        return pick, float(np.sign(pick)) if pick else committed
+        return float(fr[idx[np.argmin(np.abs(fr[idx] - a))]])
 
     def predict(
         self,
@@ -685,37 +662,15 @@ class Oracle:
         state: Any = None,
         episode_start: Any = None,
         deterministic: bool = True,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The action for one observation or a batch ``(n, obs_dim)`` (SB3's shape), and the
-        state: one float per row, the turn direction the safety layer is committed to (pass
-        it back with the next observations; None or ``episode_start`` True starts a row
-        afresh). Rows are independent."""
+    ) -> tuple[np.ndarray, Any]:
+        """The action for one observation or a batch ``(n, obs_dim)`` (SB3's shape); the
+        oracle has no state (``state`` is returned as given), so rows are independent."""
         batch, single = observation_batch(observation, self._dim)
-        rows = len(batch)
-        committed = np.zeros(rows)
-        if state is not None:
-            try:
-                given = np.asarray(state, dtype=np.float64).reshape(-1)
-            except (TypeError, ValueError):
-                given = np.full(rows + 1, np.nan)  # refused below
-            if given.shape != (rows,) or not np.all(np.isin(given, (-1.0, 0.0, 1.0))):
-                raise ValueError(
-                    f"state must be None or the {rows} turn directions (-1, 0, 1) predict "
-                    f"returned, got {state!r}"
-                )
-            committed = given.copy()
-        if episode_start is not None:
-            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
-            if starts.shape != (rows,):
-                raise ValueError(f"episode_start must have {rows} entries, got {starts.shape}")
-            committed[starts] = 0.0
         top = self.limits.top_rot_deg_s
-        actions = []
-        for k, row in enumerate(batch):
-            fraction, committed[k] = self.fraction(row, committed[k])
-            actions.append(self.task.command_to_action(fraction * top, 0.0))
-        actions = np.stack(actions)
-        return (actions[0] if single else actions), committed
+        actions = np.stack(
+            [self.task.command_to_action(self.fraction(row) * top, 0.0) for row in batch]
+        )
+        return (actions[0] if single else actions), state
 
     def __repr__(self) -> str:
         return f"Oracle({self.task.name}, top {self.limits.top_rot_deg_s:g} deg/s)"
