@@ -42,6 +42,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from facl_nav.agents.facl import observation_batch
 from facl_nav.envs.pioneer import CONTROL_PERIOD
 from facl_nav.envs.tasks import (
     FRONT_GROUP_NAMES,
@@ -202,8 +203,6 @@ class BugSupervisor:
         """SB3's ``predict``: the controller's actions for the rows the supervisor lets it
         read. ``state`` is the pair (supervisor rows ``(n, STATE_WIDTH)``, the controller's
         own state); pass it back with the next observations of the same episodes."""
-        from facl_nav.agents.facl import observation_batch
-
         batch, single = observation_batch(observation, self.dim)
         rows, inner = self._start(state, episode_start, len(batch))
         seen = np.stack([self._supervise(row, s) for row, s in zip(batch, rows)])

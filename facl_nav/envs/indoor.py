@@ -203,8 +203,10 @@ class FloorPlan:
     """One floor's plan on the cell grid: which space each cell belongs to, and the doors.
 
     ``space[iy][ix]`` is 0 for a corridor cell and 1, 2, ... for the room holding it;
-    ``doors`` maps a cell edge (see :meth:`edge_key`) to its door ``(offset m, width m)``
-    along the edge from its lower-left end.
+    ``doors`` maps a cell edge to its door ``(offset m, width m)`` along the edge from its
+    lower-left end. An edge is ``(0, ix, iy)``, the vertical edge at x = ix * CELL_M
+    spanning row iy, or ``(1, ix, iy)``, the horizontal edge at y = iy * CELL_M spanning
+    column ix.
     """
 
     def __init__(self, nx: int, ny: int) -> None:
@@ -213,16 +215,6 @@ class FloorPlan:
         self.rooms = 0
         self.doors: dict[tuple[int, int, int], tuple[float, float]] = {}
         self._shared: dict[tuple[int, int], list[tuple[int, int, int]]] | None = None
-
-    @staticmethod
-    def edge_key(a: tuple[int, int], b: tuple[int, int]) -> tuple[int, int, int]:
-        """The edge between neighbour cells a and b (ix, iy): ``(0, ix, iy)`` for the
-        vertical edge at x = ix * CELL_M spanning row iy, ``(1, ix, iy)`` for the
-        horizontal edge at y = iy * CELL_M spanning column ix."""
-        (ax, ay), (bx, by) = a, b
-        if ay == by:
-            return (0, max(ax, bx), ay)
-        return (1, ax, max(ay, by))
 
     def shared_edges(self) -> dict[tuple[int, int], list[tuple[int, int, int]]]:
         """Every pair of different neighbouring spaces (lower number first) -> the cell
