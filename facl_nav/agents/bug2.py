@@ -107,7 +107,7 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.agents.facl import observation_batch
-from facl_nav.envs.pioneer import CONTROL_PERIOD
+from facl_nav.envs.pioneer import CONTROL_PERIOD, SONAR_GROUP_COVER_DEG
 from facl_nav.envs.tasks import (
     GOAL_OBSERVATION_NAMES,
     SONAR_GROUP_NAMES,
@@ -200,9 +200,8 @@ STATE_WIDTH = len(STATE_FIELDS)
 ) = range(STATE_WIDTH)  # fmt: skip
 
 #: The bearings (deg, + left) each sonar group covers, in the paper's order: two 30 degree
-#: beams each (d90 and d50 at -90 and -50 deg, d30 and d10 at -30 and -10 deg, and the
-#: mirror images on the left).
-GROUP_COVER_DEG = ((-105.0, -35.0), (-45.0, 5.0), (-5.0, 45.0), (35.0, 105.0))
+#: beams each, derived from the mounts (:data:`facl_nav.envs.pioneer.SONAR_GROUP_COVER_DEG`).
+GROUP_COVER_DEG = SONAR_GROUP_COVER_DEG
 
 #: The parameters of :class:`Bug2` by name: (default, whether 0 is allowed, unit). Each
 #: is a finite number, > 0 (or >= 0 where 0 is allowed).

@@ -43,7 +43,7 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.agents.facl import observation_batch
-from facl_nav.envs.pioneer import CONTROL_PERIOD
+from facl_nav.envs.pioneer import CONTROL_PERIOD, SONAR_GROUP_AXES_DEG
 from facl_nav.envs.tasks import (
     FRONT_GROUP_NAMES,
     GOAL_OBSERVATION_NAMES,
@@ -77,8 +77,6 @@ GO, FOLLOW = 0.0, 1.0
 _MODE, _PHI, _SX, _SY, _HX, _HY, _HIT_D, _SIDE, _AWAY, _LOOPS, _STARTED = range(11)
 #: Numbers per row of the supervisor's state.
 STATE_WIDTH = 11
-#: Bearings (deg, + left) of the sonar groups' axes, in the task's group order.
-_GROUP_AXES_DEG = (-70.0, -20.0, 20.0, 70.0)
 
 
 class BugSupervisor:
@@ -153,7 +151,7 @@ class BugSupervisor:
         bearing = math.degrees(float(row[self.angle]))
         if abs(bearing) > 105.0:
             return True  # behind: no group faces it; turning to it is the controller's job
-        k = int(np.argmin([abs(bearing - a) for a in _GROUP_AXES_DEG]))
+        k = int(np.argmin([abs(bearing - a) for a in SONAR_GROUP_AXES_DEG]))
         reading = float(row[self.groups[k]])
         return reading >= min(LEAVE_FREE_M, float(row[self.distance]))
 

@@ -57,6 +57,23 @@ SONAR_INDEX = {
 #: The four avoidance input groups in the paper's order:
 #: min(d90, d50), min(d30, d10), min(g10, g30), min(g90, g50).
 SONAR_GROUPS = ((7, 6), (5, 4), (3, 2), (0, 1))
+#: The bearings (deg, + left) each sonar group's two beams cover, in SONAR_GROUPS' order:
+#: from the lower transducer axis minus half a beam to the higher one plus half a beam
+#: (-105..-35, -45..5, -5..45, 35..105).
+SONAR_GROUP_COVER_DEG: tuple[tuple[float, float], ...] = tuple(
+    (
+        round(
+            min(SONAR_MOUNTS_MM_DEG[i][2] for i in g) - float(np.degrees(SONAR_BEAM_WIDTH)) / 2, 9
+        ),
+        round(
+            max(SONAR_MOUNTS_MM_DEG[i][2] for i in g) + float(np.degrees(SONAR_BEAM_WIDTH)) / 2, 9
+        ),
+    )
+    for g in SONAR_GROUPS
+)
+#: The bearing (deg, + left) of each group's axis, midway between its two transducers
+#: (-70, -20, 20, 70).
+SONAR_GROUP_AXES_DEG: tuple[float, ...] = tuple((lo + hi) / 2 for lo, hi in SONAR_GROUP_COVER_DEG)
 
 #: Safe velocity limits used for clamping any command (sim and real robot).
 MAX_TRANS_VEL_MM_S = 750.0
