@@ -199,7 +199,7 @@ def test_a_fused_env_takes_an_indoor_floor_for_one_episode():
     assert env.unwrapped.scenario.name == "random"
 
 
-def test_the_robot_stops_at_an_indoor_wall():
+def test_straight_on_the_frontal_law_halts_the_robot_before_an_indoor_wall():
     env = gym.make(INDOOR, map_options={"furniture": 0})
     env.reset(seed=1)
     for _ in range(2500):
