@@ -4,11 +4,13 @@
 not run again, so a killed run goes on where it stopped):
 
 * the hand-written agents (``rule``, ``rule+bug2mem``: the rule given Bug2's memory,
-  :mod:`facl_nav.agents.supervisor`; ``bug2``; ``oracle``, the ceiling), each once per env
+  :mod:`facl_nav.agents.supervisor`; ``rule+map``: the rule given a sonar map and a
+  planner, :mod:`facl_nav.agents.mapper`; ``bug2``; ``oracle``, the ceiling), each once per env
   (they are deterministic: a seed would change nothing);
 * FACL, trained with its id's preset (``FACL(gym.make(ID), seed=s).learn(steps)``) on each
-  training seed, then evaluated with the preset's greedy readout and with ``"bug2"``
-  (the learned rules given the same Bug2 memory as ``rule+bug2mem``).
+  training seed, then evaluated with the preset's greedy readout, with ``"bug2"`` (the
+  learned rules given the same Bug2 memory as ``rule+bug2mem``) and inside the map
+  supervisor (``facl+map``, the same map and planner as ``rule+map``).
 
 Every evaluation is the greedy policy on the same held-out episodes,
 ``env.reset(seed=100000 + k)`` for k < ``--episodes`` (a new floor or map each), with the
@@ -44,10 +46,15 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 RECORDS = HERE / "results" / "indoor" / "records.jsonl"
 ENVS = ("facl_nav/IndoorNavigation-v1", "facl_nav/FusedNavigation-v1")
-HANDWRITTEN = ("rule", "rule+bug2mem", "bug2", "oracle")
+HANDWRITTEN = ("rule", "rule+bug2mem", "rule+map", "bug2", "oracle")
 #: The hand-written agents FACL competes with (the oracle is the ceiling).
-COMPETITORS = ("rule", "rule+bug2mem", "bug2")
+COMPETITORS = ("rule", "rule+bug2mem", "rule+map", "bug2")
 FACL_READOUTS = ("preset", "bug2")
+#: Each learned agent with a mechanism and the hand-written rule given the same one.
+TWINS = (("facl+bug2", "rule+bug2mem"), ("facl+map", "rule+map"))
+#: Recorded as jobs of their own (added later: the same training, deterministic under the
+#: seed, then evaluated inside the map supervisor).
+FACL_LATER_READOUTS = ("map",)
 
 
 def _commit() -> str:
@@ -106,11 +113,14 @@ def _handwritten_job(name: str, env_id: str, episodes: int) -> list[dict[str, An
     return [{"agent": name, "env_id": env_id, **_evaluate(agent, env_id, episodes, wrap)}]
 
 
-def _facl_job(env_id: str, seed: int, steps: int, episodes: int) -> list[dict[str, Any]]:
+def _facl_job(
+    env_id: str, seed: int, steps: int, episodes: int, readouts: tuple[str, ...] = FACL_READOUTS
+) -> list[dict[str, Any]]:
     import gymnasium as gym
 
     import facl_nav  # noqa: F401
     from facl_nav.agents.facl import FACL
+    from facl_nav.agents.mapper import MapSupervisor, wrap_env
 
     agent = FACL(gym.make(env_id), seed=seed)
     preset = agent.params.greedy_readout
@@ -118,11 +128,16 @@ def _facl_job(env_id: str, seed: int, steps: int, episodes: int) -> list[dict[st
     agent.learn(steps)
     train_s = round(time.perf_counter() - t0, 1)
     out = []
-    for readout in FACL_READOUTS:
-        agent.params = dataclasses.replace(
-            agent.params, greedy_readout=preset if readout == "preset" else readout
-        )
-        result = _evaluate(agent, env_id, episodes)
+    for readout in readouts:
+        if readout == "map":  # the preset's rules steered by the map and planner
+            agent.params = dataclasses.replace(agent.params, greedy_readout=preset)
+            policy, wrap = MapSupervisor(agent, wrap_env(gym.make(env_id))), wrap_env
+        else:
+            agent.params = dataclasses.replace(
+                agent.params, greedy_readout=preset if readout == "preset" else readout
+            )
+            policy, wrap = agent, None
+        result = _evaluate(policy, env_id, episodes, wrap)
         out.append({
             "agent": "facl" if readout == "preset" else f"facl+{readout}", "env_id": env_id,
             "seed": seed, "steps": steps, "readout": agent.params.greedy_readout,
@@ -148,6 +163,10 @@ def run(args: argparse.Namespace) -> None:
             for seed in range(args.seeds):
                 jobs.append((f"facl|{env_id}|{seed}|{args.steps}|{args.episodes}", _facl_job,
                              (env_id, seed, args.steps, args.episodes)))  # fmt: skip
+                for readout in FACL_LATER_READOUTS:
+                    jobs.append((f"facl+{readout}|{env_id}|{seed}|{args.steps}|{args.episodes}",
+                                 _facl_job, (env_id, seed, args.steps, args.episodes,
+                                             (readout,))))  # fmt: skip
     todo = [j for j in jobs if j[0] not in done]
     meta = {
         "command": "python benchmarks/indoor.py run " + " ".join(args.argv),
@@ -218,6 +237,19 @@ def table(args: argparse.Namespace) -> str:
                 f"hand-written competitor, paired: {100 * mean:+.1f} points, 95 % bootstrap "
                 f"interval [{100 * lo:+.1f}, {100 * hi:+.1f}]."
             )
+        for learned, twin in TWINS:
+            ls = [r for r in rows if r["agent"] == learned]
+            t = next((r for r in rows if r["agent"] == twin), None)
+            if ls and t is not None:
+                b = np.array([o == "success" for o in t["outcomes"]], dtype=float)
+                a = np.mean([[o == "success" for o in r["outcomes"]] for r in ls], axis=0)
+                mean, lo, hi = _paired_difference(a, b)
+                lines.append("")
+                lines.append(
+                    f"{learned} minus {twin} (the same memory around the hand-written rule), "
+                    f"paired: {100 * mean:+.1f} points, 95 % bootstrap interval "
+                    f"[{100 * lo:+.1f}, {100 * hi:+.1f}]."
+                )
         lines.append("")
     runs = dict.fromkeys((r["commit"], r["command"], r["machine"]) for r in records)
     lines.append("Recorded by:")

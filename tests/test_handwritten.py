@@ -11,7 +11,7 @@ from facl_nav.cli import main
 
 
 def test_every_hand_written_agent_is_in_eval_and_bench():
-    assert set(HANDWRITTEN) == {"rule", "bug2", "oracle"}
+    assert set(HANDWRITTEN) == {"rule", "bug2", "rule+map", "oracle"}
     assert set(HANDWRITTEN) <= set(AGENTS)
     assert all(not AGENTS[name].learns for name in HANDWRITTEN)
     with pytest.raises(ValueError, match="unknown hand-written agent 'tangent'; allowed: rule"):
@@ -21,7 +21,7 @@ def test_every_hand_written_agent_is_in_eval_and_bench():
     assert described["action_type"] == "continuous" and "front_hit_m" in described
 
 
-@pytest.mark.parametrize("agent", ["bug2", "oracle"])
+@pytest.mark.parametrize("agent", ["bug2", "rule+map", "oracle"])
 def test_eval_drives_a_hand_written_agent_on_a_named_scenario(agent, tmp_path: Path, capsys):
     out = tmp_path / "m.json"
     code = main(["eval", "--agent", agent, "--env", "facl_nav/FusedNavigation-v1",
@@ -32,7 +32,7 @@ def test_eval_drives_a_hand_written_agent_on_a_named_scenario(agent, tmp_path: P
     assert f"{agent} on facl_nav/FusedNavigation-v1: success" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("agent", ["bug2", "oracle"])
+@pytest.mark.parametrize("agent", ["bug2", "rule+map", "oracle"])
 def test_eval_refuses_a_task_the_agent_cannot_drive_in_one_line(agent, capsys):
     with pytest.raises(SystemExit) as exc:
         main(

@@ -6,6 +6,9 @@ paper's observation, through a wrapper of the env (:attr:`Handwritten.wrap`):
 * ``rule``: the reactive rule (:mod:`facl_nav.agents.rule`), the paper's observation only;
 * ``bug2``: Lumelsky and Stepanov's Bug2 (:mod:`facl_nav.agents.bug2`) on the sonar groups
   and the odometry (the env's pose appended, :class:`facl_nav.envs.wrappers.PoseObservation`);
+* ``rule+map``: the rule given a sonar occupancy map and a planner
+  (:mod:`facl_nav.agents.mapper`: the pose and the 8 sonar ranges appended,
+  ``PoseObservation(env, sonar=True)``);
 * ``oracle``: A* on the true map inflated by the robot radius and a path follower
   (:mod:`facl_nav.agents.oracle`): the ceiling of a map family, not a competitor.
 """
@@ -66,6 +69,12 @@ HANDWRITTEN: dict[str, Handwritten] = {
         "facl_nav.agents.bug2",
         "Bug2",
         "Bug2 (Lumelsky and Stepanov): the start-goal line, wall following, sonar and odometry",
+    ),
+    "rule+map": Handwritten(
+        "rule+map",
+        "facl_nav.agents.mapper",
+        "MappedRule",
+        "the rule steered along a path planned on a sonar map built with odometry",
     ),
     "oracle": Handwritten(
         "oracle",

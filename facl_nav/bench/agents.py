@@ -199,7 +199,7 @@ AGENTS: dict[str, AgentEntry] = {
         describe=_rule_describe,
         learns=False,
     ),
-    **{name: _handwritten_entry(name) for name in ("bug2", "oracle")},
+    **{name: _handwritten_entry(name) for name in ("bug2", "rule+map", "oracle")},
 }
 
 

@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.envs.base import TaskEnv
+from facl_nav.envs.pioneer import NUM_SONARS, SONAR_MAX_RANGE
 
 #: Names of the three entries :class:`PoseObservation` appends (x m, y m, theta rad).
 POSE_OBSERVATION_NAMES = ("x", "y", "theta")
@@ -25,15 +26,18 @@ POSE_BOUND_M = 100.0
 
 
 class PoseObservation(gym.ObservationWrapper):
-    """The env's observation with the robot's pose ``(x m, y m, theta rad)`` appended.
+    """The env's observation with the robot's pose ``(x m, y m, theta rad)`` appended, and
+    with ``sonar=True`` then the 8 sonar ranges (m, ring index 0..7, the body's last
+    :attr:`~facl_nav.envs.base.TaskEnv.reading`).
 
     The pose is the body's own (:attr:`~facl_nav.envs.base.TaskEnv.pose`): the true pose
     in the map's frame on the simulated body, the odometry on a robot. The observation
     space is the task's Box with three more entries, x and y in
-    [-:data:`POSE_BOUND_M`, :data:`POSE_BOUND_M`] m and theta in [-pi, pi] rad.
+    [-:data:`POSE_BOUND_M`, :data:`POSE_BOUND_M`] m and theta in [-pi, pi] rad, the
+    ranges in [0, :data:`~facl_nav.envs.pioneer.SONAR_MAX_RANGE`] m.
     """
 
-    def __init__(self, env: gym.Env) -> None:
+    def __init__(self, env: gym.Env, sonar: bool = False) -> None:
         super().__init__(env)
         if not isinstance(env.unwrapped, TaskEnv):
             raise TypeError(
@@ -43,12 +47,21 @@ class PoseObservation(gym.ObservationWrapper):
         space = env.observation_space
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
             raise TypeError(f"PoseObservation needs a flat Box observation, got {space}")
-        low = np.array([-POSE_BOUND_M, -POSE_BOUND_M, -np.pi], dtype=space.dtype)
+        low = [-POSE_BOUND_M, -POSE_BOUND_M, -np.pi] + [0.0] * (NUM_SONARS if sonar else 0)
+        high = [POSE_BOUND_M, POSE_BOUND_M, np.pi] + [SONAR_MAX_RANGE] * (
+            NUM_SONARS if sonar else 0
+        )
         self.observation_space = gym.spaces.Box(
-            np.concatenate([space.low, low]), np.concatenate([space.high, -low]), dtype=space.dtype
+            np.concatenate([space.low, np.array(low, dtype=space.dtype)]),
+            np.concatenate([space.high, np.array(high, dtype=space.dtype)]),
+            dtype=space.dtype,
         )
         self.task_size = int(space.shape[0])
+        self.sonar = bool(sonar)
 
     def observation(self, observation: Any) -> np.ndarray:
-        pose = self.env.unwrapped.pose
-        return np.concatenate([np.asarray(observation), pose.astype(observation.dtype)])
+        base = self.env.unwrapped
+        parts = [np.asarray(observation), base.pose.astype(observation.dtype)]
+        if self.sonar:
+            parts.append(np.asarray(base.reading.sonar, dtype=observation.dtype))
+        return np.concatenate(parts)
