@@ -15,12 +15,15 @@ RVEL (deg/s) commands.
 ## Task settings
 The same as the simulated env's (see :mod:`facl_nav.envs.nav_env`): ``task`` is one of
 ``goal_seeking``, ``obstacle_avoidance``, ``fused``; ``version`` 0 (the paper's rewards,
-default) or 1 (the project's reading); the options ``action_type`` (``continuous`` or
-``discrete``), ``include_raw_sonar``, ``goal_radius``, ``close_radius``,
-``avoidance_horizon``, ``success_reward``, ``collision_reward`` and ``goal_reward_mode``
-take the version's defaults when not given. Or ``task_config=`` a
-:class:`~facl_nav.envs.task_config.TaskConfig` (or its dict), such as the one a saved model
-carries (``facl-nav run`` passes it); an option given beside it must agree with it.
+default), 1 (the project's reading) or, for ``fused``, 2 (v1 on the faster action); the
+options ``action_type`` (``continuous`` or ``discrete``), ``include_raw_sonar``,
+``goal_radius``, ``close_radius``, ``avoidance_horizon``, ``success_reward``,
+``collision_reward``, ``goal_reward_mode``, ``avoidance_range``, ``goal_first``,
+``idle_reward``, ``speed_scaled_alignment``, ``min_turn_deg_s``, ``escape_speed_mm_s``,
+``max_rotation_deg_s`` and ``turn_slowdown`` take the version's defaults when not given.
+Or ``task_config=`` a :class:`~facl_nav.envs.task_config.TaskConfig` (or its dict), such as
+the one a saved model carries (``facl-nav run`` passes it); an option given beside it must
+agree with it.
 ``env.unwrapped.task_config`` is the config in use. :func:`task_config_of` reads it from a
 model file, FACL or Stable-Baselines3 alike:
 
