@@ -86,9 +86,11 @@ def test_the_controller_reads_the_carrot_along_the_path():
     assert action.shape == (1,)
     shown = seen[-1][0]
     assert shown.shape == (6,)  # the task's observation only
-    # nothing mapped between robot and goal: the carrot lies on the straight line
+    # nothing mapped between robot and goal: the carrot lies on the straight line, one
+    # lookahead away (the goal is 8.5 m off)
+    assert obs[5] > 5.0
     assert shown[4] == pytest.approx(obs[4], abs=0.1)
-    assert shown[5] == pytest.approx(obs[5], abs=0.15)
+    assert shown[5] == pytest.approx(mapper.LOOKAHEAD_M, abs=0.15)
     memories, _ = state
     assert memories[0].path is not None
     # a new episode forgets the map

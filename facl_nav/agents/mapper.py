@@ -27,16 +27,24 @@ the goal it is shown. Per episode it keeps a :class:`SonarMap` and a path:
   controller reads the real goal.
 * what the controller reads: the real observation with the goal's bearing replaced by the
   bearing of the carrot, the path's point :data:`LOOKAHEAD_M` beyond the robot's nearest
-  path point (pure pursuit, Coulter 1992), and the goal's distance by the path's length
-  still to go. Within line of sight the carrot is the goal.
+  path point (pure pursuit, Coulter 1992), and the goal's distance by the carrot's: the
+  controller steers at a near goal as it learned to in the last metre. Within the
+  lookahead of the goal the carrot is the goal.
 
 Measured on the tuning floors (IndoorNavigation-v1, seeds 200000-200019, FACL seed 0 at
 300k steps with its preset; the rule): the map and planner take both from about 30 % to
-60 %. Left out after measuring: showing the controller the carrot straight ahead while it
+60 %; showing the carrot's distance instead of the path's length still to go takes FACL to
+80 % of those 20 and 57.5 % of the next 40 (against 50 %; the rule, which reads the
+distance only to compare it with the obstacles', stays at 60 %). Left out after measuring:
+keeping the current path unless a new plan is 20 % and 1 m cheaper (against the paths
+flipping between two doors) cut FACL to 45 % of the 20; planning through closed cells at
+a price when no path is left (a door sealed by the evidence gathered from afar) gave 52.5
+% of the 40 (against 57.5 %); showing the controller the carrot straight ahead while it
 lies inside the turning circle (distance under ``2 (v / w) |sin bearing|``, against the
 orbits) cut both to 25 %, the robot driving into corners it then could not leave; a
 lookahead of 1.5 or 2 m, or a preferred clearance of 1.2 m, changed nothing beyond the
-noise of 40 floors (48-50 %). The failures left are doors: the controller's own avoidance
+noise of 40 floors (48-50 %; with the carrot's distance shown, 0.7 and 1.5 m gave 67.5 %
+of floors 200000-200039 each). The failures left are doors: the controller's own avoidance
 turns it away from a door's jambs, under v1's 20 deg/s and a 1 m turning circle, and
 IndoorNavigation-v2's faster action did not help (rule 50 %, FACL 40 % of the 20).
 
@@ -276,12 +284,13 @@ class _Memory:
         end = (rb - box[0]) * cols + (cb - box[2])
         cost.ravel()[start] = min(cost.ravel()[start], WEAK_WEIGHT)  # never shut in
         cells = _astar(cost, start, end) if np.isfinite(cost.ravel()[end]) else np.empty(0)
-        self.since_plan, self.index = 0, 0
+        self.since_plan = 0
         if len(cells) == 0:
             self.path = None
             return
         r = cells // cols + box[0]
         c = cells % cols + box[2]
+        self.index = 0
         points = np.stack(
             [
                 grid.origin[0] + (c + 0.5) * MAP_RESOLUTION_M,
@@ -292,8 +301,8 @@ class _Memory:
         points[0], points[-1] = xy, goal
         self.path = points
 
-    def carrot(self, xy: tuple[float, float]) -> tuple[float, float, float]:
-        """The carrot (m) and the path's length (m) still to go from the robot."""
+    def carrot(self, xy: tuple[float, float]) -> tuple[float, float]:
+        """The carrot (m): the path's point :data:`LOOKAHEAD_M` beyond the robot's nearest."""
         path = self.path
         assert path is not None
         ahead = path[self.index : self.index + 40]
@@ -302,8 +311,7 @@ class _Memory:
         seg = np.hypot(np.diff(rest[:, 0]), np.diff(rest[:, 1]))
         along = np.concatenate([[0.0], np.cumsum(seg)])
         k = min(int(np.searchsorted(along, LOOKAHEAD_M)), len(rest) - 1)
-        to_go = float(along[-1]) + math.hypot(rest[0, 0] - xy[0], rest[0, 1] - xy[1])
-        return float(rest[k, 0]), float(rest[k, 1]), to_go
+        return float(rest[k, 0]), float(rest[k, 1])
 
 
 class MapSupervisor:
@@ -361,10 +369,10 @@ class MapSupervisor:
             memory.plan(xy, goal)
         seen = np.array(row[: self.dim], copy=True)
         if memory.path is not None:
-            cx, cy, to_go = memory.carrot(xy)
+            cx, cy = memory.carrot(xy)
             bearing = math.remainder(math.atan2(cy - xy[1], cx - xy[0]) - pose[2], math.tau)
             seen[self.angle] = bearing
-            seen[self.distance] = max(to_go, rho)
+            seen[self.distance] = math.hypot(cx - xy[0], cy - xy[1])
         return seen, memory
 
     def predict(
