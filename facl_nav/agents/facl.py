@@ -106,6 +106,15 @@ READABLE_FORMATS = (1, 2)
 DIRECTED_HORIZON = 64
 #: How the greedy policy reads the rules (:attr:`FACLParams.greedy_readout`).
 GREEDY_READOUTS = ("weighted", "consensus", "committed", "escape", "bug2")
+#: The greedy readouts that keep a state from step to step (:meth:`FACL.predict`).
+STATEFUL_READOUTS = ("committed", "escape", "bug2")
+#: The plain loop's new-episode test (:meth:`FACL.predict`): a jump of the goal's distance
+#: (m) or bearing (rad) from one observation to the next, ten times what the robot moves
+#: (0.035 m) or turns (20 deg/s: 0.035 rad; 60 deg/s on v2: 0.1 rad) in a 100 ms period ...
+NEW_EPISODE_GOAL_JUMP_M = 0.35
+NEW_EPISODE_BEARING_JUMP_RAD = 1.0
+#: ... or, without a goal, of the sonar groups (m, summed over the groups).
+NEW_EPISODE_SONAR_JUMP_M = 3.0
 #: Exploration vectors drawn per refill of the psi stream (about this many numbers).
 PSI_BLOCK_NUMBERS = 1 << 16
 
@@ -808,6 +817,7 @@ class FACL:
         self._trans_max = None if self.translations is None else max(self.translations)
         self._commitment = Commitment.of(self.observation_names, self.rotations)
         self._supervisor: Any = None  # the "bug2" readout's, made at its first use
+        self.reset_state()  # the plain loop's state (predict)
         self.seed = seed
         self.fast = bool(fast)
         self.rng = np.random.default_rng(seed)
@@ -1185,13 +1195,63 @@ class FACL:
         and ``episode_start`` (one bool per row) True at an episode's first step (None at
         the first call is the start of every row). Any other readout, a task without front
         sonars, or ``deterministic=False`` passes ``state`` through unchanged.
+
+        The plain loop, ``action, _ = model.predict(obs, deterministic=True)`` on one
+        unbatched observation with no state, is safe: the model then keeps that episode's
+        state itself and starts it afresh when ``episode_start`` is True or when ``obs`` is
+        not the next of the last one (the goal's distance jumped more than
+        :data:`NEW_EPISODE_GOAL_JUMP_M` or its bearing more than
+        :data:`NEW_EPISODE_BEARING_JUMP_RAD`, as at a reset; without a goal, the sonar
+        groups more than :data:`NEW_EPISODE_SONAR_JUMP_M` in sum), or after
+        :meth:`reset_state`. A new episode that starts where the last one ended, goal
+        included, is not seen: pass ``episode_start=True`` at its first step, or the state.
+        Batches and calls with a state never use the kept one.
         """
+        plain = state is None and deterministic and self._stateful_readout()
+        if plain and np.ndim(observation) == 1:  # the plain loop: the model keeps the state
+            row = np.asarray(observation, dtype=np.float64)
+            starts = episode_start is not None and bool(np.any(episode_start))
+            if not (starts or self._looks_like_a_new_episode(row)):
+                state, episode_start = self._plain_state, np.array([False])
+            action, self._plain_state = self._predict_greedy_or_not(
+                observation, state, episode_start, deterministic
+            )
+            self._plain_last = row
+            return action, self._plain_state
+        return self._predict_greedy_or_not(observation, state, episode_start, deterministic)
+
+    def _predict_greedy_or_not(
+        self, observation: Any, state: Any, episode_start: Any, deterministic: bool
+    ) -> tuple[np.ndarray, Any]:
         readout = self.params.greedy_readout
         if deterministic and readout == "bug2" and self._commitment is not None:
             if self._commitment.goal_angle is not None:
                 return self._bug_supervisor().predict(observation, state, episode_start, True)
             readout = "committed"  # without a goal, Bug2 has no m-line: the commitment
         return self._predict(observation, state, episode_start, deterministic, readout)
+
+    def _stateful_readout(self) -> bool:
+        """Does the greedy readout keep a state from step to step?"""
+        return self._commitment is not None and self.params.greedy_readout in STATEFUL_READOUTS
+
+    def _looks_like_a_new_episode(self, row: np.ndarray) -> bool:
+        """Is ``row`` (one observation) not the next of the plain loop's last one? The
+        goal's distance or bearing, or else the sonar groups, jumped farther than the
+        robot moves in a control period (:data:`NEW_EPISODE_GOAL_JUMP_M`,
+        :data:`NEW_EPISODE_BEARING_JUMP_RAD`, :data:`NEW_EPISODE_SONAR_JUMP_M`)."""
+        last = self._plain_last
+        if last is None or last.shape != row.shape:
+            return True
+        commit = self._commitment
+        if commit.goal_angle is not None and commit.goal_distance is not None:
+            jump = abs(row[commit.goal_distance] - last[commit.goal_distance])
+            turn = abs(math.remainder(row[commit.goal_angle] - last[commit.goal_angle], math.tau))
+            return jump > NEW_EPISODE_GOAL_JUMP_M or turn > NEW_EPISODE_BEARING_JUMP_RAD
+        return float(np.abs(row - last).sum()) > NEW_EPISODE_SONAR_JUMP_M
+
+    def reset_state(self) -> None:
+        """Forget the state the plain loop's :meth:`predict` keeps (see there)."""
+        self._plain_state, self._plain_last = None, None
 
     def _bug_supervisor(self) -> Any:
         """The ``"bug2"`` readout: Bug2's memory (:mod:`facl_nav.agents.supervisor`)
