@@ -91,7 +91,7 @@ def test_p2os_sim_refuses_arguments_it_cannot_serve(
         (["--duration", "-3"], ["--duration", "finite number of seconds > 0"]),
         (["--start", "a", "0", "0"], ["--start", "invalid float value"]),
         (["--scenario", "moon"], ["--scenario", "unknown scenario 'moon'", "open_field"]),
-        (["--scenario", "random"], ["--scenario", "unknown scenario 'random'"]),
+        (["--scenario", "random"], ["--scenario", "unknown scenario 'random' here", "one fixed"]),
         (["--listen", "127.0.0.1:99999"], ["--listen", "port must be in 0..65535"]),
     ],
 )
@@ -125,8 +125,12 @@ def test_p2os_sim_refuses_bad_scenario_files(
         assert words in capsys.readouterr().err
     tiny = tmp_path / "tiny.json"
     tiny.write_text(json.dumps({"bounds": [0, 0, 0.5, 10], "start": [0.2, 5, 0]}))
-    assert main(["p2os-sim", "--scenario", str(tiny)]) == 2
-    assert "facl-nav p2os-sim: --scenario: bounds: the x extent" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:  # checked as it is parsed, as by every command
+        main(["p2os-sim", "--scenario", str(tiny)])
+    assert exc.value.code == 2
+    assert f"argument --scenario: scenario file '{tiny}': bounds: the x extent" in (
+        capsys.readouterr().err
+    )
     nostart = tmp_path / "nostart.json"
     nostart.write_text(json.dumps({"bounds": [0, 0, 5, 5]}))
     assert main(["p2os-sim", "--scenario", str(nostart)]) == 2

@@ -38,7 +38,7 @@ import gymnasium as gym
 import numpy as np
 
 from facl_nav.agents.handwritten import HANDWRITTEN
-from facl_nav.cli_types import int_at_least
+from facl_nav.cli_types import int_at_least, scenario_arg
 from facl_nav.evaluation import EVAL_SEED_BASE, episode_outcome, eval_seeds
 
 #: ``facl``, or a Stable-Baselines3 algorithm of :mod:`facl_nav.agents.baselines` (the
@@ -146,9 +146,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder")
     train.add_argument(
         "--scenario",
+        type=scenario_arg,
         default=None,
-        help="scenario name or 'random' (default: the env's own: random maps for avoidance"
-        " and fusion, the open field with random starts and goals for goal seeking)",
+        help="scenario name, 'random' or 'indoor' (a new map at every reset), or a scenario"
+        " file NAME.json (default: the env's own: random maps for avoidance and fusion,"
+        " the open field with random starts and goals for goal seeking)",
     )
     train.add_argument(
         "--env-kwargs",
@@ -196,7 +198,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--seed", type=int, default=EVAL_SEED_BASE, help="seed of episode 0 (episode k: SEED + k)"
     )
     ev.add_argument(
-        "--scenario", default=None, help="scenario name or 'random' (default: the env's own)"
+        "--scenario",
+        type=scenario_arg,
+        default=None,
+        help="scenario name, 'random' or 'indoor' (a new map at every reset), or a scenario"
+        " file NAME.json (default: the env's own)",
     )
     ev.add_argument(
         "--env-kwargs",

@@ -36,6 +36,7 @@ arguments.
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 from collections.abc import Callable
@@ -43,7 +44,7 @@ from collections.abc import Callable
 from facl_nav.bench.agents import AGENTS
 from facl_nav.bench.backends import BACKENDS
 from facl_nav.bench.runner import EVAL_SPACINGS
-from facl_nav.cli_types import int_at_least
+from facl_nav.cli_types import int_at_least, scenario_arg, scenario_text
 from facl_nav.evaluation import METRICS
 from facl_nav.registration import ENV_SPECS
 
@@ -305,9 +306,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--scenario",
+        type=scenario_arg,
         default=None,
-        help="scenario kwarg of the training and evaluation envs: a scenario name or "
-        "'random' (seeded random cluttered maps); default: each env's own (goal seeking: "
+        help="scenario kwarg of the training and evaluation envs: a scenario name, "
+        "'random' (seeded random cluttered maps), 'indoor' (seeded floors) or a scenario "
+        "file NAME.json; default: each env's own (goal seeking: "
         "the open field with a random start and goal per episode; avoidance and fusion: "
         "random maps)",
     )
@@ -389,7 +392,7 @@ def canonical_command(args: argparse.Namespace) -> str:
     if args.seed_offset:
         parts += ["--seed-offset", str(args.seed_offset)]
     if args.scenario is not None:
-        parts += ["--scenario", args.scenario]
+        parts += ["--scenario", scenario_text(args.scenario)]
     parts += ["--workers", str(args.workers), "--backend", args.backend]
     if args.ray_address:
         parts += ["--ray-address", args.ray_address]
@@ -446,7 +449,10 @@ def run_bench(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         final_episodes=args.final_episodes,
         out=args.out,
-        scenario=args.scenario,
+        # a file's scenario travels as its JSON text: a run's identity holds the map itself
+        scenario=json.dumps(args.scenario, sort_keys=True)
+        if isinstance(args.scenario, dict)
+        else args.scenario,
         backend=args.backend,
         workers=args.workers,
         ray_address=args.ray_address,

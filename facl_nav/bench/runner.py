@@ -87,6 +87,8 @@ class RunSpec:
     steps: int
     eval_every: int
     eval_episodes: int
+    #: A scenario name, or a scenario's JSON object as text (``facl-nav bench --scenario
+    #: FILE.json``); None: the env's own.
     scenario: str | None = None
     eval_seed_base: int = EVAL_SEED_BASE
     torch_threads: int = 1
@@ -270,8 +272,9 @@ class _CountSteps(gym.Wrapper):
 def env_kwargs_for(spec: RunSpec) -> dict[str, Any]:
     """The ``gym.make`` kwargs of a run's training and evaluation envs."""
     kwargs: dict[str, Any] = {"action_type": get_agent(spec.agent).action_type(spec.env_id)}
-    if spec.scenario is not None:
-        kwargs["scenario"] = spec.scenario
+    if spec.scenario is not None:  # a name, or a scenario file's JSON text
+        scenario = spec.scenario
+        kwargs["scenario"] = json.loads(scenario) if scenario.startswith("{") else scenario
     return kwargs
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from facl_nav.cli_types import scenario_arg, scenario_text
 from facl_nav.envs.scenarios import SCENARIOS
 
 #: Exit codes of ``facl-nav render`` (its ``--help`` epilog).
@@ -28,7 +29,7 @@ def scripted_rotation(obs: np.ndarray) -> float:
 
 
 def render_scenario(
-    scenario: str, out: Path, steps: int, seed: int, frame_only: bool = False
+    scenario: str | dict, out: Path, steps: int, seed: int, frame_only: bool = False
 ) -> Path:
     """Run the scripted policy for ``steps`` steps (0.1 s each) in the fused env on
     ``scenario`` and save the frame to ``out``: on axes in metres with a legend
@@ -51,7 +52,8 @@ def render_scenario(
         Image.fromarray(env.render()).save(out)
     else:
         taken = env.unwrapped.episode_steps
-        title = f"{scenario}, seed {seed}: after {taken} scripted steps ({taken / 10:g} s)"
+        name = scenario_text(scenario) or scenario.get("name", "scenario")
+        title = f"{name}, seed {seed}: after {taken} scripted steps ({taken / 10:g} s)"
         save_frame_figure(env, out, title)
     env.close()
     return out
@@ -82,9 +84,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--scenario",
         default="u_dead_end",
-        choices=SCENARIOS,
-        help="the map to draw ('random': a seeded random cluttered map; 'indoor': a seeded"
-        " indoor floor)",
+        type=scenario_arg,
+        help=f"the map to draw: {', '.join(SCENARIOS)} ('random': a seeded random cluttered"
+        " map; 'indoor': a seeded indoor floor), or a scenario file NAME.json",
     )
     p.add_argument("--out", type=Path, default=Path("frame.png"), help="PNG to write")
     p.add_argument(

@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from facl_nav.agents.commands import json_object_arg
+from facl_nav.cli_types import fixed_scenario_arg
 from facl_nav.envs import pioneer
 from facl_nav.p2os import interrupts
 from facl_nav.p2os.params import ROBOT_PARAMS
@@ -137,36 +138,6 @@ def _seed(text: str) -> int:
     return value
 
 
-def _scenario_arg(text: str) -> str | dict[str, Any]:
-    """A scenario name, or a ``.json`` file of a scenario (read and parsed here)."""
-    from facl_nav.envs.scenarios import SCENARIO_DATA
-
-    if not text.endswith(".json"):
-        if text not in SCENARIO_DATA:
-            raise argparse.ArgumentTypeError(
-                f"unknown scenario {text!r}; allowed: {', '.join(SCENARIO_DATA)} or a "
-                "scenario file NAME.json"
-            )
-        return text
-    path = Path(text)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise argparse.ArgumentTypeError(f"scenario file {text!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise argparse.ArgumentTypeError(f"cannot read scenario file {text!r}: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise argparse.ArgumentTypeError(
-            f"scenario file {text!r} is not valid JSON: {exc}"
-        ) from None
-    if not isinstance(data, dict):
-        raise argparse.ArgumentTypeError(
-            f"scenario file {text!r} holds a {type(data).__name__}; a scenario is a JSON "
-            "object with bounds, obstacles, start, goal"
-        )
-    return data
-
-
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``p2os-sim`` and ``run`` to the ``facl-nav`` parser."""
     sim = subparsers.add_parser(
@@ -189,7 +160,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--pty", action="store_true", help="serve on a pseudo-terminal; prints its device path"
     )
     sim.add_argument(
-        "--scenario", type=_scenario_arg, default="open_field", help="scenario name or .json"
+        "--scenario",
+        type=fixed_scenario_arg,
+        default="open_field",
+        help="scenario name or .json file",
     )
     sim.add_argument(
         "--start", type=float, nargs=3, metavar=("X", "Y", "THETA"), help="start pose (m, rad)"
