@@ -64,27 +64,61 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
             return text
         return super()._get_help_string(action)
 
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        """An option's help, wrapped without breaking words at hyphens (start-goal)."""
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
     def _fill_text(self, text: str, width: int, indent: str) -> str:
-        lines = []
-        for line in text.splitlines():
-            body = line.lstrip()
-            if not body:
+        """Wrap each paragraph to ``width``: a paragraph's source lines are joined first,
+        so that a text written at one width reads at any. Deliberate breaks stay: blank
+        lines, each row of a ``term  meaning`` table and each ``- `` item start a new
+        paragraph, and an indented line that is neither (an example command) is kept as
+        it is. A row wraps under its meaning, an item under its text; words are never
+        broken, not even at hyphens (--eval-every)."""
+        lines: list[str] = []
+        for lead, hang, body in _paragraphs(text):
+            if body is None:
                 lines.append("")
-                continue
-            lead = indent + " " * (len(line) - len(body))
-            # A "term  meaning" row of a table wraps under its meaning, a "- " item under
-            # its text; words are never broken, not even at hyphens (--eval-every).
-            row = re.match(r"\S+(?: \S+)*\s{2,}", body)
-            hang = " " * row.end() if row else "  " if body.startswith(("- ", "* ")) else ""
-            lines += textwrap.wrap(
-                body,
-                width,
-                initial_indent=lead,
-                subsequent_indent=lead + hang,
-                break_long_words=False,
-                break_on_hyphens=False,
-            )
+            elif lead and not hang:
+                lines.append(indent + lead + body)  # verbatim
+            else:
+                lines += textwrap.wrap(
+                    body,
+                    width,
+                    initial_indent=indent + lead,
+                    subsequent_indent=indent + lead + hang,
+                    break_long_words=False,
+                    break_on_hyphens=False,
+                )
         return "\n".join(lines)
+
+
+#: A row of a ``term  meaning`` table: a term of one or more words, then two spaces or more.
+_TABLE_ROW = re.compile(r"\S+(?: \S+)*\s{2,}(?=\S)")
+
+
+def _paragraphs(text: str) -> list[tuple[str, str, str | None]]:
+    """The paragraphs of a help text as ``(lead, hang, body)``: the first line's indent,
+    the further indent of its wrapped lines and the words joined; ``("", "", None)`` a
+    blank line. A line continues the paragraph above when it is indented as that
+    paragraph's wrapped lines are, is neither a table row nor an item, and the paragraph
+    is not an indented line kept verbatim (``lead`` but no ``hang``)."""
+    out: list[tuple[str, str, str | None]] = []
+    for line in text.splitlines():
+        body = line.lstrip()
+        if not body:
+            out.append(("", "", None))
+            continue
+        lead = line[: len(line) - len(body)]
+        row = _TABLE_ROW.match(body)
+        item = body.startswith(("- ", "* "))
+        if out and not (row or item):
+            above_lead, above_hang, above = out[-1]
+            if above is not None and lead == above_lead + above_hang and (above_hang or not lead):
+                out[-1] = (above_lead, above_hang, above + " " + body)
+                continue
+        out.append((lead, " " * row.end() if row else "  " if item else "", body))
+    return out
 
 
 class _Parser(argparse.ArgumentParser):

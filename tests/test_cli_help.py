@@ -119,3 +119,36 @@ def test_help_text_fits_the_terminal(
             if re.match(r"\s*(-|\{)", line):
                 continue  # an option's flags and choices, printed whole by argparse
             assert len(line) <= 100, (command, line)
+
+
+@pytest.mark.parametrize("columns", [80, 120])
+def test_help_paragraphs_wrap_to_the_terminal_not_to_the_source(
+    columns: int, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A paragraph is wrapped as a whole: no line of it ends where the next line's first
+    word would still have fitted (the source's own breaks, written at another width, left
+    fragments such as "held-out" alone on a line at 80 columns)."""
+    monkeypatch.setenv("COLUMNS", str(columns))
+    width = columns - 2  # argparse's width
+    row = re.compile(r"\s*\S+(?: \S+)*\s{2,}\S")
+    for command in COMMANDS:
+        text = _help(capsys, command)
+        description = text.split("\n\n", 1)[1].split("\noptions:\n", 1)[0]
+        lines = description.splitlines()
+        for above, line in zip(lines, lines[1:]):
+            if not above.strip() or not line.strip():
+                continue
+            indent = len(line) - len(line.lstrip())
+            above_indent = len(above) - len(above.lstrip())
+            hang = row.match(above)
+            # a line goes on with the paragraph above: both flush left, or the line under
+            # a table row's meaning (an indented line under a flush one is an example)
+            continues = (indent == above_indent == 0) or (
+                hang is not None and indent == hang.end() - 1
+            )
+            if not continues or row.match(line) or line.lstrip().startswith(("- ", "* ")):
+                continue
+            if above.rstrip().endswith("\\"):
+                continue  # an example command's own continuation
+            first = line.split()[0]
+            assert len(above) + 1 + len(first) > width, (command, columns, above, line)

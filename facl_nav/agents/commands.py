@@ -18,7 +18,7 @@ hyperparameter table and action variant (:mod:`facl_nav.agents.baselines`), and 
 ``summary.json``.
 
 ``eval`` runs a saved model (``model.npz`` for FACL, ``model.zip`` for SB3), or a
-hand-written agent (``--agent rule|bug2|oracle``, :mod:`facl_nav.agents.handwritten`), for
+hand-written agent (``--agent rule|bug2|rule+map|oracle``, :mod:`facl_nav.agents.handwritten`), for
 K episodes (``env.reset(seed=seed + k)``) and reports the success, collision and timeout
 rates and the mean time to goal. A FACL model is evaluated on its own env id with the task
 settings it learned (its saved ``task_config``) unless ``--env`` names another id, whose
@@ -99,10 +99,11 @@ hyperparameters and action variant; it needs the 'baselines' extra
 #: What ``facl-nav eval --help`` says before the options (plain text).
 EVAL_DESCRIPTION = """\
 Run a saved model (model.npz for FACL, model.zip for SB3, which needs the 'baselines'
-extra) or a hand-written agent (--agent rule|bug2|oracle --env ID) for K episodes, the k-th from
-env.reset(seed=SEED + k), and print the success, collision and timeout rates and the mean
-time to goal. A FACL model runs on its own env id with the task settings it learned
-unless --env names another id, whose task must then be the same."""
+extra) or a hand-written agent (--agent rule|bug2|rule+map|oracle --env ID) for K
+episodes, the k-th from env.reset(seed=SEED + k), and print the success, collision and
+timeout rates and the mean time to goal. A FACL model runs on its own env id with the
+task settings it learned unless --env names another id, whose task must then be the
+same."""
 
 #: Exit codes of ``facl-nav train`` and ``facl-nav eval`` (their ``--help`` epilogs).
 EXIT_CODES: dict[str, dict[int, str]] = {
@@ -503,7 +504,7 @@ def _eval_sb3(args: argparse.Namespace) -> int:
 
 
 def _eval_handwritten(args: argparse.Namespace) -> int:
-    """``facl-nav eval --agent rule|bug2|oracle``: a hand-written agent on ``--env``."""
+    """``facl-nav eval --agent rule|bug2|rule+map|oracle``: a hand-written agent on ``--env``."""
     from facl_nav.agents.handwritten import get_handwritten
 
     name = args.agent

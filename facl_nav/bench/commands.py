@@ -207,8 +207,8 @@ BENCH_DESCRIPTION = (
     "Running the same command again resumes: finished runs are kept.\n"
     "Metrics: " + ", ".join(METRICS) + ".\n"
     "Example (the three behaviours, FACL against PPO and DQN, 5 seeds):\n"
-    "  facl-nav bench --env all --agents facl,ppo,dqn --seeds 5 --steps 20000"
-    " --eval-every 2000 --eval-episodes 10 --out bench_out --workers 2"
+    "  facl-nav bench --env all --agents facl,ppo,dqn --seeds 5 --steps 20000 \\\n"
+    "      --eval-every 2000 --eval-episodes 10 --out bench_out --workers 2"
 )
 #: Exit codes of ``facl-nav bench`` (its ``--help`` epilog).
 EXIT_CODES: dict[str, dict[int, str]] = {
