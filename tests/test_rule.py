@@ -40,9 +40,14 @@ def test_turns_away_from_the_nearer_side(fused_rule):
 
 
 def test_a_goal_before_the_obstacle_is_steered_at(fused_rule):
-    assert fused_rule.command(_fused([2.0, 0.5, 0.5, 2.0], 10.0, 0.3))[0] == pytest.approx(10.0)
-    # The same goal behind the robot: the obstacle counts.
-    assert abs(fused_rule.command(_fused([2.0, 0.5, 0.55, 2.0], 120.0, 0.3))[0]) == 20.0
+    # Obstacle ahead at 0.5 m, nearer on the right: avoiding turns left at +20 deg/s.
+    # A goal 0.3 m away at 10 deg, before the obstacle: steered at (+10 deg/s), not avoided.
+    assert fused_rule.command(_fused([2.0, 0.5, 0.55, 2.0], 10.0, 0.3))[0] == pytest.approx(10.0)
+    # The same goal farther than the obstacle: the obstacle counts (+20, not +10).
+    assert fused_rule.command(_fused([2.0, 0.5, 0.55, 2.0], 10.0, 2.0))[0] == 20.0
+    # The same goal behind the robot, on the right (-120 deg): steering at it would turn
+    # right (-20 deg/s); the obstacle counts, and the rule turns left, away from it.
+    assert fused_rule.command(_fused([2.0, 0.5, 0.55, 2.0], -120.0, 0.3))[0] == 20.0
 
 
 def test_goal_seeking_drives_only_when_aligned():
