@@ -96,12 +96,17 @@ def test_v1_ids_pickle_and_deepcopy_mid_episode(env_id: str) -> None:
     env.action_space.seed(7)
     for _ in range(3):
         env.step(env.action_space.sample())
-    for clone in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+    clones = (pickle.loads(pickle.dumps(env)), copy.deepcopy(env))
+    for clone in clones:
         assert clone.unwrapped.task_config == TaskConfig.make(V1_IDS[env_id], 1)
+    # the clones go on as the original does, step for step, from where it stood
+    for _ in range(5):
         action = env.action_space.sample()
-        a = copy.deepcopy(env).step(action)
-        b = clone.step(action)
-        assert np.array_equal(a[0], b[0]) and a[1:4] == b[1:4]
+        want = env.step(action)
+        for clone in clones:
+            got = clone.step(action)
+            assert np.array_equal(want[0], got[0]) and want[1:4] == got[1:4]
+            assert np.array_equal(clone.unwrapped.world.pose, env.unwrapped.world.pose)
 
 
 def test_goal_directed_is_decided_by_the_task_for_every_version() -> None:
