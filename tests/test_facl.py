@@ -445,6 +445,14 @@ def test_learn_callback_can_stop_and_progress_bar_runs(capsys) -> None:
 
     agent = FACL(gym.make(GOAL), seed=0).learn(1000, callback=cb, progress_bar=True)
     assert len(seen) == 50 and agent.num_timesteps == 50
+    err = capsys.readouterr().err  # tqdm draws on stderr
+    assert f"FACL {GOAL}:" in err and "/1000 [" in err, err
+    # a run to its end shows the bar full
+    FACL(gym.make(GOAL), seed=0).learn(1200, progress_bar=True)
+    err = capsys.readouterr().err
+    assert "100%" in err and "1200/1200 [" in err, err
+    FACL(gym.make(GOAL), seed=0).learn(10)  # no bar unless asked
+    assert capsys.readouterr().err == ""
 
 
 def _goal_success(agent: FACL, episodes: int) -> float:
