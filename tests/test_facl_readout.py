@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 
 import facl_nav  # noqa: F401  (registers the env ids)
-from facl_nav.agents.facl import FACL, FACLParams, consensus_action, nb_act, nb_consensus
+from facl_nav.agents.facl import (
+    DIRECTED_HORIZON,
+    FACL,
+    FACLParams,
+    consensus_action,
+    nb_act,
+    nb_consensus,
+)
 from facl_nav.agents.fis import GridFIS, Partition
 
 TWO_RULES = GridFIS([Partition("x", (0.0, 1.0), ("low", "high"))])
@@ -69,10 +76,62 @@ def test_greedy_readout_is_a_parameter_that_predict_follows_and_a_model_keeps(tm
     path = tmp_path / "m.npz"
     agent.save(path)
     assert FACL.load(path).params.greedy_readout == "consensus"
-    # exploration (deterministic=False) is the paper's election either way: not consensus
+    # exploration (deterministic=False) is the paper's election either way, not consensus
+    # (worked by hand in test_exploration_is_the_papers_election_under_the_consensus_readout)
     assert agent.predict(batch[0], deterministic=False)[0].shape == (1,)
     with pytest.raises(ValueError, match="greedy_readout must be one of weighted, consensus"):
         FACLParams(greedy_readout="vote")
+
+
+class _FixedPsi:
+    """A stand-in for ``FACL.predict_rng`` whose Exp(1) draws are given."""
+
+    def __init__(self, psi: np.ndarray) -> None:
+        self.psi = psi
+
+    def standard_exponential(self, size: tuple[int, ...]) -> np.ndarray:
+        assert tuple(size) == self.psi.shape
+        return self.psi.copy()
+
+
+def _two_rule_agent(**params: float | bool) -> FACL:
+    """A consensus-readout FACL of two rules (min_d30_d10 near 0 m / far 1 m) and five
+    rotations. Rule 0 prefers -20, rule 1 +20; both value the other turns least. Rule 1
+    never elected -20 (its count is 0); every other count is past the directed horizon.
+    Its exploration draws psi = (1, 1, 1, 1, 4) for rule 0 and all ones for rule 1."""
+    fis = GridFIS([Partition("min_d30_d10", (0.0, 1.0), ("near", "far"), "m")])
+    agent = FACL(
+        gym.make("facl_nav/ObstacleAvoidance-v0"), seed=0, fis=fis,
+        greedy_readout="consensus", **params,
+    )  # fmt: skip
+    assert agent.actions[:, 0].tolist() == [-20.0, -10.0, 0.0, 10.0, 20.0]
+    a = agent.arrays
+    a.q[:] = [[10.0, -5.0, -5.0, -5.0, 8.0], [7.0, -5.0, -5.0, -5.0, 9.0]]
+    a.counts[:] = DIRECTED_HORIZON
+    a.counts[1, 0] = 0
+    agent.predict_rng = _FixedPsi(np.array([[1.0, 1, 1, 1, 4], [1.0, 1, 1, 1, 1]]))
+    return agent
+
+
+def test_exploration_is_the_papers_election_under_the_consensus_readout() -> None:
+    """predict(deterministic=False) elects one action per rule by (20) (quality + random
+    term (21)-(22) + directed term (24)) and sums the elected actions by (4), whatever the
+    greedy readout; worked by hand."""
+    obs = np.array([5.0, 0.6, 5.0, 5.0])  # x = 0.6: phi = (0.4, 0.6)
+    agent = _two_rule_agent(s_p=0.4, theta=3.0)
+    counts = agent.arrays.counts.copy()
+    # Greedy, consensus: -20 scores 0.4 * 10 + 0.6 * 7 = 8.2, +20 0.4 * 8 + 0.6 * 9 = 8.6.
+    assert agent.predict(obs, deterministic=True)[0][0] == pytest.approx(20.0 / 20)
+    # Exploring. Rule 0: s_f = 0.4 * (10 - -5) / 4 = 1.5 (21); -20 scores 10 + 1.5 = 11.5,
+    # +20 8 + 1.5 * 4 = 14: elects +20. Rule 1: s_f = 0.4 * (9 - -5) / 1 = 5.6; -20 scores
+    # 7 + 5.6 + theta / e^0 = 15.6, +20 9 + 5.6 = 14.6: elects -20.
+    # (4): 0.4 * 20 + 0.6 * -20 = -4 deg/s.
+    assert agent.predict(obs, deterministic=False)[0][0] == pytest.approx(-4.0 / 20)
+    np.testing.assert_array_equal(agent.arrays.counts, counts)  # read, not changed
+    # Without the random and directed terms each rule elects its best, and (4) gives
+    # 0.4 * -20 + 0.6 * 20 = 4 deg/s: the paper's greedy readout, still not the consensus.
+    agent = _two_rule_agent(s_p=0.0, directed=False)
+    assert agent.predict(obs, deterministic=False)[0][0] == pytest.approx(4.0 / 20)
 
 
 def test_each_preset_reads_the_greedy_policy_its_own_way() -> None:
