@@ -84,6 +84,25 @@ def test_noise_and_dropout_need_and_use_the_generator():
     b = world.read_sonar(np.random.default_rng(3))
     assert np.array_equal(a, b)
     assert np.all((a >= 0.1) & (a <= 5.0))
+    assert not np.array_equal(a, world.read_sonar(np.random.default_rng(4)))
+    # Near a wall (ranges 1.8-4.9 m), each corruption changes the clean reading as drawn.
+    clean_world = World(get_scenario("open_field"))
+    clean_world.set_pose(8.0, 5.0, 0.0)
+    clean = clean_world.read_sonar()
+    assert np.all(clean < 4.9)
+    noisy = World(get_scenario("open_field"), sonar_noise_std=0.05)
+    noisy.set_pose(8.0, 5.0, 0.0)
+    got = noisy.read_sonar(np.random.default_rng(3))
+    np.testing.assert_allclose(got, clean + np.random.default_rng(3).normal(0.0, 0.05, 8))
+    assert np.all(got != clean) and np.all(np.abs(got - clean) < 0.25)
+    assert np.array_equal(noisy.reading(np.random.default_rng(3)).sonar, got)
+    dropping = World(get_scenario("open_field"), sonar_dropout=0.5)
+    dropping.set_pose(8.0, 5.0, 0.0)
+    dropped = np.random.default_rng(3).random(8) < 0.5
+    assert 0 < dropped.sum() < 8  # some sonars drop out, not all
+    got = dropping.read_sonar(np.random.default_rng(3))
+    assert np.array_equal(got, np.where(dropped, 5.0, clean))  # no echo: the max range
+    assert np.array_equal(dropping.reading(np.random.default_rng(3)).sonar, got)
     with pytest.raises(ValueError, match="sonar_dropout"):
         World(get_scenario("open_field"), sonar_dropout=1.5)
 
