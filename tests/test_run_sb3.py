@@ -107,7 +107,7 @@ def test_train_saves_the_task_inside_the_sb3_zip(trained: dict[str, Path], algo:
 
 
 def test_model_kind_reads_the_content_not_the_suffix(
-    trained: dict[str, Path], tmp_path: Path
+    trained: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     sb3_as_npz = tmp_path / "model.npz"
     sb3_as_npz.write_bytes(trained["ppo"].read_bytes())
@@ -119,10 +119,15 @@ def test_model_kind_reads_the_content_not_the_suffix(
     (tmp_path / "text.zip").write_text("not a model")
     assert baselines.model_kind(tmp_path / "text.zip") is None
     assert baselines.model_kind(tmp_path / "absent.zip") is None
-    # run takes the renamed SB3 model as SB3 (its task is read, and checked)
-    code = main(["run", "--model", str(sb3_as_npz), "--port", NOWHERE, "--goal", "1", "0",
-                 "--version", "0"])  # fmt: skip
-    assert code == 2
+    # run takes the renamed SB3 model as SB3 (its task is read, and checked) and the
+    # renamed FACL model as FACL: each loads, and the task it learned refuses --version 0
+    for model in (sb3_as_npz, facl_as_zip):
+        code = main(["run", "--model", str(model), "--port", NOWHERE, "--goal", "1", "0",
+                     "--version", "0"])  # fmt: skip
+        err = capsys.readouterr().err
+        assert code == 2, err
+        assert f"{model} learned the task goal_seeking v1;" in err, err
+        assert "version=0 (task_config has 1)" in err and "Traceback" not in err
 
 
 # ----------------------------------------------------------------------------- running
