@@ -118,3 +118,35 @@ def test_bench_converged_puts_the_competence_tables_at_the_top(
 
         args = build_parser().parse_args(command.format(out="o").split()[1:])
         assert args.eval_points == 20 and args.final_episodes == 50
+    # A recording under way: `record` rebuilds v0 from the run records on disk (two PPO
+    # runs of its planned sweep, 30 and 90 min) and says what they cost.
+    from facl_nav.bench.commands import budgets_and_seeds
+    from facl_nav.bench.sweep import plan_runs, write_json_atomic
+
+    args = build_parser().parse_args(bc.COMMANDS["v0"].format(out=out).split()[1:])
+    steps, seeds = budgets_and_seeds(args)
+    planned = plan_runs(
+        args.env, args.agents, seeds, steps, None, args.eval_episodes,
+        torch_threads=args.torch_threads, final_episodes=args.final_episodes,
+        eval_points=args.eval_points, eval_spacing=args.eval_spacing,
+    )  # fmt: skip
+    done = [spec for spec in planned if spec.agent == "ppo" and spec.env_id == GOAL][:2]
+    for spec, minutes in zip(done, (30, 90), strict=True):
+        evals = _record(spec, [0.0, 1.0], [0.0, 1.0])["evals"]
+        evals[1]["env_steps"] = spec.steps
+        run = {**run_record(spec, evals), "identity": spec.identity(), "duration_s": 60.0 * minutes}
+        write_json_atomic(out / "v0" / "runs" / f"{spec.run_id}.json", run)
+    import facl_nav.bench.benchmark as benchmark
+
+    monkeypatch.setattr(benchmark, "write_plots", lambda summary, out: [])  # time: no plots
+    bc.record(out)
+    text = results.read_text()
+    assert "### v0: not recorded yet" not in text
+    assert f"### v0 (2 of {len(planned)} runs; the recording is under way)" in text
+    assert (
+        "Cost of the recording (each run's duration, training and evaluations, summed):"
+        " 2.0 core-hours; ppo 2.00." in text
+    )
+    assert "Report and plots: [results/converged/v0/report.md]" in text
+    assert (out / "v0" / "report.md").exists() and (out / "v0" / "summary.json").exists()
+    assert bc.END + notes in text and text.count(bc.START) == 1  # still in place, once
