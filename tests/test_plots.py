@@ -117,6 +117,9 @@ def test_trajectory_figures_have_no_overlapping_or_clipped_text(n_panels: int) -
         labels = _legend_labels(fig)
         plt.close(fig)
         assert problems == [], problems
+        assert [(ax.get_xlabel(), ax.get_ylabel()) for ax in fig.axes if ax.axison] == [
+            ("x (m)", "y (m)")
+        ] * sum(len(row) for row in rows)
         assert any(label.startswith("start") for label in labels)
         assert any(label.startswith("goal") for label in labels)
         assert any(label.startswith("heading") for label in labels)
@@ -156,7 +159,9 @@ def test_learning_curve_has_no_overlapping_or_clipped_text(episodes: int) -> Non
     ]  # fmt: skip
     fig = learning_curve_figure(rows, "FACL on FusedNavigation-v1, seed 0")
     assert text_problems(fig) == []
+    labels = [(ax.get_xlabel(), ax.get_ylabel()) for ax in fig.axes]
     plt.close(fig)
+    assert labels == [("", "return"), ("environment steps", "rate (last 10 episodes)")]
 
 
 @pytest.mark.parametrize("scenario", ["u_dead_end", "corridor", "office", "random"])
@@ -256,12 +261,29 @@ def test_benchmark_pngs_are_sharp_and_wide(n_envs: int, tmp_path) -> None:
         assert min(dpi) >= 149.5, (path.name, dpi)  # PNG stores dots per metre
 
 
+_METRICS = ["success rate", "collision rate", "SPL", "return"]
+_WALL = "training wall time (log scale)"
+#: Each benchmark figure's (x label, y label) per axes, in order (:func:`_bench_figures`,
+#: two envs): the curves have a metric up each panel's side (a row per metric, the envs
+#: side by side) and the cost along the bottom row only; the other figures have the
+#: measured quantity along each panel (the agents are tick labels).
+BENCH_AXIS_LABELS = [
+    [("", m) for m in _METRICS[:-1] for _ in "ab"] + [("env steps", "return")] * 2,
+    [("", m) for m in _METRICS[:-1] for _ in "ab"] + [(_WALL, "return")] * 2,
+    [(m, "") for m in _METRICS for _ in "ab"],
+    [("P(facl run > baseline run)", "")] * 3,  # success rate, SPL, return
+    [("env steps", ""), (_WALL, "")] * 2,  # per env: steps, then wall time
+]
+
+
 def test_benchmark_figures_have_titles_legends_and_unit_axes() -> None:
     summary = _bench_summary(2)
-    for fig in _bench_figures(summary):
+    for fig, labels in zip(_bench_figures(summary), BENCH_AXIS_LABELS, strict=True):
         fig.canvas.draw()
         assert fig.get_suptitle().strip()
         assert fig.legends and fig.legends[0].get_texts()
+        got = [(ax.get_xlabel(), ax.get_ylabel()) for ax in fig.axes]
+        assert got == labels, fig.get_suptitle()
         for ax in fig.axes:
             assert ax.get_title().strip()
             for label, lim in ((ax.get_ylabel(), ax.get_ylim()), (ax.get_xlabel(), ax.get_xlim())):
