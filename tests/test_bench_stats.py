@@ -31,7 +31,10 @@ def test_iqm_known_values() -> None:
 def test_iqm_between_quartiles(values: list[float]) -> None:
     x = np.array(values)
     q = stats.iqm(x)
-    assert x.min() - 1e-6 <= q <= x.max() + 1e-6
+    # floor(n / 4) values cut at each end: the IQM lies between the lowest and the highest
+    # value kept, the sample's lower and upper quartiles (order statistics k and n-1-k)
+    s, k = np.sort(x), len(x) // 4
+    assert s[k] - 1e-6 <= q <= s[len(x) - 1 - k] + 1e-6
     assert stats.iqm(x[::-1]) == pytest.approx(q)
 
 
