@@ -10,6 +10,7 @@ import pytest
 
 from facl_nav.agents.baselines import action_type, describe_hyperparameters, hyperparameters
 from facl_nav.agents.facl import FACLParams, preset
+from facl_nav.bench import stats
 from facl_nav.bench.commands import BENCH_ENV_IDS, ENV_GROUPS
 from facl_nav.cli import build_parser, main
 
@@ -149,6 +150,20 @@ def test_bench_end_to_end_and_rerun(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert summary["torch_threads"] == [1]
     goal = summary["final"]["facl_nav/GoalSeeking-v0"]["ppo"]
     assert goal["n_seeds"] == 2 and 0.0 <= goal["success_rate"]["point"] <= 1.0
+    # Each run's final rates are its final episodes' outcomes counted, and the summary's
+    # point is the IQM across seeds of the runs' final success rates.
+    for r in records:
+        outcomes = [e["outcome"] for e in r["final_episodes"]]
+        assert [e["seed"] for e in r["final_episodes"]] == r["final_eval_seeds"]
+        for rate, outcome in (("success_rate", "success"), ("collision_rate", "collision"),
+                              ("timeout_rate", "timeout")):  # fmt: skip
+            assert r["final"][rate] == outcomes.count(outcome) / len(outcomes), (rate, r)
+    for env_id, per_agent in summary["final"].items():
+        for agent, final in per_agent.items():
+            rates = [r["final"]["success_rate"] for r in records
+                     if r["spec"]["env_id"] == env_id and r["spec"]["agent"] == agent]  # fmt: skip
+            assert len(rates) == 2
+            assert final["success_rate"]["point"] == pytest.approx(stats.iqm(rates))
     assert goal["env_steps"]["point"] == 320
     assert summary["final"]["facl_nav/ObstacleAvoidance-v0"]["facl"]["spl"]["point"] is None
     poi = summary["probability_of_improvement"]["success_rate"]
