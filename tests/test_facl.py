@@ -446,7 +446,7 @@ def test_learn_callback_can_stop_and_progress_bar_runs(capsys) -> None:
     agent = FACL(gym.make(GOAL), seed=0).learn(1000, callback=cb, progress_bar=True)
     assert len(seen) == 50 and agent.num_timesteps == 50
     err = capsys.readouterr().err  # tqdm draws on stderr
-    assert f"FACL {GOAL}:" in err and "/1000 [" in err, err
+    assert f"FACL {GOAL}:" in err and " 50/1000 [" in err, err  # the steps it took
     # a run to its end shows the bar full
     FACL(gym.make(GOAL), seed=0).learn(1200, progress_bar=True)
     err = capsys.readouterr().err

@@ -1086,6 +1086,7 @@ class FACL:
         track = log_interval is not None and writes_anything(self._logger)
         env = self.env
         bar = None
+        end_at, shown = self.num_timesteps + total, 0
         if progress_bar:
             from tqdm.auto import tqdm
 
@@ -1095,7 +1096,6 @@ class FACL:
             obs, info = env.reset(seed=seed)
             self._env_seeded = True
             action = self.begin(obs)
-            end_at = self.num_timesteps + total
             if hooks is not None:
                 hooks.init_callback(self)
                 hooks.on_training_start(
@@ -1109,7 +1109,6 @@ class FACL:
                 hooks.on_rollout_start()
             scal = self.arrays.scal
             ep_return, ep_len = 0.0, 0
-            shown = 0
             in_rollout = True
             for t in range(total):
                 executed = action
@@ -1152,7 +1151,8 @@ class FACL:
                     hooks.on_rollout_end()
                 hooks.on_training_end()
         finally:
-            if bar is not None:
+            if bar is not None:  # a callback's stop: show the steps taken, not the last 1000
+                bar.update(max(0, self.num_timesteps - (end_at - total) - shown))
                 bar.close()
             self._in_episode = False
         return self
