@@ -108,7 +108,10 @@ def test_the_handler_cannot_deadlock_on_the_links_locks(emulator: P2OSEmulator) 
     with link_mod._LIVE_LOCK, link._write_lock, link._cond:
         with pytest.raises(KeyboardInterrupt):
             interrupts._on_signal(signal.SIGINT, None)
-    assert time.monotonic() - t0 < 1.0
+    # the stop waits (bounded) for the robot to report both wheels at 0 before CLOSE, and
+    # sees it although the interrupted thread holds the lock the reader updates under
+    assert time.monotonic() - t0 < link_mod.HALT_CONFIRM_S + 1.0
+    assert link.stop_report.halted is True and link.stop_report.status == "delivered"
     assert_one_stop(emulator)
 
 
@@ -315,3 +318,53 @@ def test_run_says_nothing_needed_stopping_when_the_port_never_opened(
     err = capsys.readouterr().err
     assert "cannot open robot port" in err and "never opened" in err, err
     assert "the robot was stopped" not in err
+
+
+# ----------------------------------------------------------------------------- a hang-up
+
+
+def test_a_robot_that_hangs_up_on_close_was_stopped(emulator: P2OSEmulator) -> None:
+    """A TCP simulator drops the connection when it receives CLOSE: the stop was confirmed
+    before CLOSE (a SIP with both wheels at 0) and the hang-up is the normal end."""
+    emulator.hang_up_on_close = True
+    link = driving_link(emulator)
+    link.close()
+    report = link.stop_report
+    assert report.halted is True and report.link_error is None, report
+    assert report.status == "delivered" and "both wheels at 0" in report.describe()
+    assert_one_stop(emulator)
+    assert wait_until(lambda: emulator._client is None)  # it did hang up
+
+
+def test_a_hang_up_before_close_is_still_a_broken_connection(emulator: P2OSEmulator) -> None:
+    link = driving_link(emulator)
+    emulator.drop_client()  # gone while driving, before any stop
+    assert wait_until(lambda: link._failure is not None)
+    link.close()
+    assert link.stop_report.status == "failed"
+    assert link.stop_report.describe().startswith("THE ROBOT MAY NOT HAVE STOPPED")
+
+
+def test_a_robot_that_never_reports_its_wheels_at_0_is_not_confirmed(
+    emulator: P2OSEmulator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(link_mod, "HALT_CONFIRM_S", 0.3)  # less than the braking takes
+    link = driving_link(emulator)
+    assert wait_until(lambda: abs(link.latest().sip.left_vel) > 0.1)  # m/s
+    link.close()
+    report = link.stop_report
+    assert report.halted is False and report.status == "unconfirmed", report
+    assert "no SIP showed both wheels at 0 within" in report.describe()
+    assert_one_stop(emulator)  # the stop did go out
+
+
+def test_run_ends_normally_when_the_robot_hangs_up_on_close(
+    emulator: P2OSEmulator, model_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    emulator.hang_up_on_close = True
+    argv = ["run", "--model", str(model_path), "--port", emulator.url, "--goal", "0.5", "0"]
+    code = main([*argv, "--steps", "30", "--quiet"])
+    err = capsys.readouterr().err
+    assert code in (0, 3), err  # the goal reached or not: never 4, the stop was delivered
+    assert "MAY NOT HAVE STOPPED" not in err and "not confirmed" not in err, err
+    assert_one_stop(emulator)

@@ -170,6 +170,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     sim.add_argument("--name", default="facl-nav-emulator", help="robot name sent in SYNC2")
     sim.add_argument(
+        "--hang-up-on-close",
+        action="store_true",
+        help="drop the TCP client when it sends CLOSE, as a TCP simulator does (a serial"
+        " robot stays connected)",
+    )
+    sim.add_argument(
         "--subclass",
         default="p2dx",
         choices=sorted(ROBOT_PARAMS),
@@ -314,6 +320,7 @@ def _cmd_p2os_sim(args: argparse.Namespace) -> int:
         model.firmware.upper(),
     )
     emu = P2OSEmulator(model)
+    emu.hang_up_on_close = bool(args.hang_up_on_close)
     try:
         if args.pty:
             url = emu.open_pty()

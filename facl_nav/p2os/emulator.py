@@ -860,6 +860,9 @@ class P2OSEmulator:
         self.received: deque[tuple[float, int, bytes]] = deque(maxlen=RECEIVED_LOG_CHUNKS)
         self.error: BaseException | None = None
         self.finished = threading.Event()
+        #: Hang up on the client when it sends CLOSE, as a TCP simulator does (a serial
+        #: robot stays connected).
+        self.hang_up_on_close = False
 
     @property
     def serving(self) -> bool:
@@ -987,7 +990,11 @@ class P2OSEmulator:
                 conn = 0 if isinstance(r, int) else self.connections
                 self.received.append((time.monotonic(), conn, data))
                 with self._lock:
+                    was_open = self.model.is_open
                     self.model.receive(data)
+                    closed = was_open and not self.model.is_open
+                if closed and self.hang_up_on_close and r is self._client:
+                    self.drop_client()
 
     def _client_alive(self) -> bool:
         """Is the TCP client still connected? (Drops it if it hung up.)"""

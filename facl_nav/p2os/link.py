@@ -136,6 +136,9 @@ class StopReport:
         link_error: the connection's failure found before or during the stop, if any.
         silent_s: time since the robot's last SIP when the stop began (s; ``inf``: none).
         silence_limit_s: the silence after which the robot counts as not answering (s).
+        halted: a SIP after STOP showed both wheels at 0 before CLOSE went out (True), none
+            did within :data:`HALT_CONFIRM_S` (False), or it was not awaited (None: the
+            robot was silent, or a stop command failed).
     """
 
     reason: str
@@ -145,6 +148,7 @@ class StopReport:
     link_error: str | None = None
     silent_s: float = 0.0
     silence_limit_s: float = 1.0
+    halted: bool | None = None
 
     @property
     def status(self) -> str:
@@ -155,7 +159,7 @@ class StopReport:
             return "not_due"
         if self.failed or self.link_error is not None:
             return "failed"
-        if self.silent_s > self.silence_limit_s:
+        if self.silent_s > self.silence_limit_s or self.halted is False:
             return "unconfirmed"
         return "delivered"
 
@@ -171,8 +175,16 @@ class StopReport:
         if status == "not_due":
             return "the robot was never opened, so nothing needed stopping"
         if status == "delivered":
+            if self.halted:
+                return f"the robot was stopped ({sequence} sent); it reported both wheels at 0"
             return f"the robot was stopped ({sequence} sent)"
         watchdog = f"its own watchdog halts it {WATCHDOG_S:.0f} s after the last packet it received"
+        if status == "unconfirmed" and self.silent_s <= self.silence_limit_s:
+            return (
+                f"the stop sequence was sent ({sequence}) but no SIP showed both wheels at 0 "
+                f"within {HALT_CONFIRM_S:.0f} s, so the stop is not confirmed; if it is still "
+                f"moving, {watchdog}"
+            )
         if status == "unconfirmed":
             return (
                 f"the stop sequence was sent ({sequence}) but the robot had not answered for "
@@ -198,6 +210,9 @@ class StopReport:
 _LIVE: weakref.WeakSet[P2OSLink] = weakref.WeakSet()
 #: Re-entrant: the signal handler may run on the main thread while it holds this lock.
 _LIVE_LOCK = threading.RLock()
+#: How long the stop waits, before CLOSE, for a SIP with both wheels at 0 (s): the P2-DX
+#: brakes from its top speed in well under a second, and SIPs come every 100 ms.
+HALT_CONFIRM_S = 2.0
 #: How long a close waits for a stop that another thread is sending (s).
 CLOSE_WAIT_S = 15.0
 
@@ -338,6 +353,9 @@ class P2OSLink:
         self._closer: int | None = None
         self._close_done = threading.Event()
         self._stop_evt = threading.Event()
+        # The reader goes on through the stop, to see the robot halt, until CLOSE is due.
+        self._reader_stop = threading.Event()
+        self._last_sip: tuple[float, StandardSIP | None] = (-math.inf, None)
         self._reader: threading.Thread | None = None
         self._keeper: threading.Thread | None = None
         self._robot_open = False
@@ -507,7 +525,7 @@ class P2OSLink:
     def _read_loop(self) -> None:
         assert self._ser is not None
         ser = self._ser
-        while not self._stop_evt.is_set():
+        while not self._reader_stop.is_set():
             try:
                 data = ser.read(max(1, ser.in_waiting))
             except Exception as exc:  # noqa: BLE001 - any failure ends the stream
@@ -531,6 +549,7 @@ class P2OSLink:
         if kind in STANDARD_SIP_TYPES:
             sip = parse_standard_sip(body, self.params)
             now = time.monotonic()
+            self._last_sip = (now, sip)  # lock-free, for the stop's halt check
             with self._cond:
                 if sip.arcos is not None:
                     self.firmware = ARCOS
@@ -739,6 +758,20 @@ class P2OSLink:
             finally:
                 self._close_done.set()
 
+    def _await_halt(self, since: float) -> bool:
+        """Wait up to :data:`HALT_CONFIRM_S` for a SIP sent after ``since``
+        (``time.monotonic()``) with both wheel velocities at 0: the robot has stopped.
+        Lock-free (it polls the reader's last SIP, set before the reader takes any lock),
+        as it may run in a signal handler on a thread that holds the link's locks."""
+        deadline = since + HALT_CONFIRM_S
+        while True:
+            stamp, sip = self._last_sip
+            if stamp > since and sip is not None and sip.left_vel == 0 and sip.right_vel == 0:
+                return True
+            if time.monotonic() >= deadline or self._failure is not None:
+                return False
+            time.sleep(SIP_CYCLE_S / 10)
+
     def _close(self, reason: str) -> None:
         """The body of :meth:`close`, run by the one caller that claimed it."""
         self._closed = True
@@ -749,23 +782,37 @@ class P2OSLink:
         silent = math.inf if self._state is None else time.monotonic() - self._state.stamp
         sent: list[str] = []
         failed: list[tuple[str, str]] = []
+        halted: bool | None = None
+        failure = self._failure
+        stop_written = time.monotonic()
         if due:
             for (command, arg), name in zip(STOP_SEQUENCE, STOP_NAMES):
+                if command == Command.CLOSE:
+                    if not failed and silent <= self.sip_timeout:
+                        halted = self._await_halt(stop_written)
+                    # Read before CLOSE: a robot may hang up on CLOSE (a TCP simulator
+                    # does), which is then the normal end, not a broken connection.
+                    failure = self._failure
+                    self._reader_stop.set()
                 try:
                     self._write(command, arg, stopping=True)
                     sent.append(name)
                 except Exception as exc:  # noqa: BLE001 - try every stop command
                     failed.append((name, str(exc) or type(exc).__name__))
+                if command == Command.STOP:
+                    stop_written = time.monotonic()
             if not failed:
                 try:
                     ser.flush()
                 except Exception as exc:  # noqa: BLE001
                     failed.append(("flush", str(exc) or type(exc).__name__))
+        else:
+            failure = self._failure  # read before the port closes: our close is no failure
+        self._reader_stop.set()
         current = threading.current_thread()
         for thread in (self._reader, self._keeper):
             if thread is not None and thread is not current and thread.is_alive():
                 thread.join(timeout=1.0)
-        failure = self._failure  # read before the port closes: our own close is no failure
         self.stop_report = StopReport(
             reason=reason,
             due=due,
@@ -774,6 +821,7 @@ class P2OSLink:
             link_error=None if failure is None else str(failure),
             silent_s=silent,
             silence_limit_s=self.sip_timeout,
+            halted=halted,
         )
         with self._write_lock:
             self._ser = None
