@@ -50,6 +50,8 @@ HANDWRITTEN = ("rule", "rule+bug2mem", "rule+map", "bug2", "oracle")
 #: The hand-written agents FACL competes with (the oracle is the ceiling).
 COMPETITORS = ("rule", "rule+bug2mem", "rule+map", "bug2")
 FACL_READOUTS = ("preset", "bug2")
+#: The learned agents compared with the best hand-written competitor.
+LEARNED = ("facl", "facl+map")
 #: Each learned agent with a mechanism and the hand-written rule given the same one.
 TWINS = (("facl+bug2", "rule+bug2mem"), ("facl+map", "rule+map"))
 #: Recorded as jobs of their own (added later: the same training, deterministic under the
@@ -226,16 +228,18 @@ def table(args: argparse.Namespace) -> str:
             r = next((r for r in rows if r["agent"] == name), None)
             if r is not None and (best is None or r["success_rate"] > best["success_rate"]):
                 best = r
-        facl = [r for r in rows if r["agent"] == "facl"]
-        if best is not None and facl:
+        for learned in LEARNED:
+            facl = [r for r in rows if r["agent"] == learned]
+            if best is None or not facl:
+                continue
             b = np.array([o == "success" for o in best["outcomes"]], dtype=float)
             a = np.mean([[o == "success" for o in r["outcomes"]] for r in facl], axis=0)
             mean, lo, hi = _paired_difference(a, b)
             lines.append("")
             lines.append(
-                f"FACL (per episode, the mean over its seeds) minus {best['agent']}, the best "
-                f"hand-written competitor, paired: {100 * mean:+.1f} points, 95 % bootstrap "
-                f"interval [{100 * lo:+.1f}, {100 * hi:+.1f}]."
+                f"{learned} (per episode, the mean over its seeds) minus {best['agent']}, the "
+                f"best hand-written competitor, paired: {100 * mean:+.1f} points, 95 % "
+                f"bootstrap interval [{100 * lo:+.1f}, {100 * hi:+.1f}]."
             )
         for learned, twin in TWINS:
             ls = [r for r in rows if r["agent"] == learned]
