@@ -345,7 +345,9 @@ def test_load_of_random_bytes_says_what_a_model_is(tmp_path) -> None:
 
 
 def test_the_kernels_read_named_parameter_slots() -> None:
+    import importlib
     import inspect
+    import pkgutil
     import re
 
     from facl_nav.agents import facl as module
@@ -367,7 +369,10 @@ def test_the_kernels_read_named_parameter_slots() -> None:
         assert vector[getattr(module, name)] == value, name
     assert FACLParams(residual=False).kernel_vector()[module._P_GRHO] == 0.0
     assert FACLParams(delta_bar_delta=False).kernel_vector()[module._P_DBD] == 0.0
-    assert not re.search(r"\bP\[\d", inspect.getsource(module)), "a bare index into P"
+    # every module of the package (the kernels, the reference step, the parameters)
+    for info in pkgutil.iter_modules(module.__path__):
+        source = inspect.getsource(importlib.import_module(f"{module.__name__}.{info.name}"))
+        assert not re.search(r"\bP\[\d", source), f"a bare index into P in {info.name}"
 
 
 def test_presets_and_overrides() -> None:
