@@ -45,58 +45,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from common import DEFAULT_STEPS, NOISE, escaped, evaluate, evaluate_u
 
-NOISE = {"sonar_noise_std": 0.05, "sonar_dropout": 0.02}
 NAMES = {"goal": "GoalSeeking", "avoid": "ObstacleAvoidance", "fused": "FusedNavigation"}
-DEFAULT_STEPS = {"goal": 20_000, "avoid": 50_000, "fused": 300_000}
 
 
 def env_id(behaviour: str, version: int) -> str:
     return f"facl_nav/{NAMES[behaviour]}-v{version}"
-
-
-def u_starts(n: int, seed: int = 0) -> list[list[float]]:
-    """Start poses (x m, y m, theta rad) in front of the ``u_dead_end`` U's opening."""
-    rng = np.random.default_rng(seed)
-    return [
-        [float(rng.uniform(1.0, 2.5)), float(rng.uniform(4.0, 6.0)), float(rng.uniform(-0.5, 0.5))]
-        for _ in range(n)
-    ]
-
-
-def _escaped(name: str, path: np.ndarray, collided: bool) -> bool:
-    if collided:
-        return False
-    if name == "tight_corner":
-        return bool(np.any(path[:, 1] > 2.2))
-    # u_dead_end: the U spans x 4.0-6.8, y 3.2-7.0 (scenarios.py)
-    x, y = path[-1]
-    return not (4.0 <= x <= 6.8 and 3.2 <= y <= 7.0)
-
-
-def evaluate(policy: Any, eid: str, episodes: int, **env_kwargs: Any) -> dict[str, Any]:
-    """Greedy episodes on the held-out seeds, all in lockstep (one batched policy call a step)."""
-    from facl_nav.evaluation import evaluate_env_id
-
-    return evaluate_env_id(eid, policy, episodes, **env_kwargs)[0]
-
-
-def evaluate_u(policy: Any, eid: str, episodes: int) -> dict[str, Any]:
-    """The concave trap: ``u_dead_end`` from starts in front of the U (see the docstring)."""
-    import gymnasium as gym
-
-    from facl_nav.evaluation import run_episodes, summarize
-
-    class _StartAt(gym.Wrapper):
-        def __init__(self, env: gym.Env, start: list[float]) -> None:
-            super().__init__(env)
-            self.start = start
-
-        def reset(self, *, seed: int | None = None, options: dict | None = None) -> Any:
-            return self.env.reset(seed=seed, options={"start": self.start})
-
-    envs = [_StartAt(gym.make(eid, scenario="u_dead_end"), s) for s in u_starts(episodes)]
-    return summarize(run_episodes(envs, policy, list(range(episodes)), True), True)
 
 
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
@@ -126,7 +81,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
         for name in ("tight_corner", "u_dead_end"):
             _, runs = evaluate_agent(agent, gym.make(eid, scenario=name), [EVAL_SEED_BASE])
             result, path = runs[0]
-            out[f"{name}_escaped"] = _escaped(name, path.xy, result.outcome == "collision")
+            out[f"{name}_escaped"] = escaped(name, path.xy, result.outcome == "collision")
             out[f"{name}_outcome"] = result.outcome
     return out
 

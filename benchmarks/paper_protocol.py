@@ -25,9 +25,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from common import NOISE
 
 SCENARIO = "cluttered"
-NOISE = {"sonar_noise_std": 0.05, "sonar_dropout": 0.02}
 
 
 def run_one(job: dict[str, Any]) -> dict[str, Any]:

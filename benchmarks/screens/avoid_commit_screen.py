@@ -22,11 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -35,45 +32,15 @@ import gymnasium as gym
 import numpy as np
 
 import facl_nav  # noqa: F401  (registers the ids)
-from facl_nav.agents import commitment
 from facl_nav.agents.commands import evaluate_agent
 from facl_nav.agents.facl import FACL
 from facl_nav.evaluation import EVAL_SEED_BASE, batch_policy, evaluate_env_id
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from escape_screen import MODELS, trained  # noqa: E402
-from learn_facl import DEFAULT_STEPS, _escaped  # noqa: E402
+from common import DEFAULT_STEPS, MODELS, direction_rule, escaped, trained  # noqa: E402
 
 ENV_ID = "facl_nav/ObstacleAvoidance-v1"
 TRAPS = ("tight_corner", "u_dead_end")
-DIRECTIONS = ("nearer", "rules")
-
-
-@contextmanager
-def direction_rule(direction: str) -> Iterator[None]:
-    """Inside the block the commitment takes its direction by ``direction`` on every task:
-    ``"nearer"``, away from the nearer side (:func:`facl_nav.envs.tasks.side_distances`);
-    ``"rules"``, the rules' turn where it is at least the smallest candidate turn, else as
-    the module does (the goal's side; without goal, away from the nearer side)."""
-    if direction not in DIRECTIONS:
-        raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
-    module_rule = commitment.committed_turn
-
-    def taken(rot: float, front: float, goal: Any, held: float, commit: float,
-              low: float, top: float, sides: Any = None) -> tuple[float, float]:  # fmt: skip
-        if front < commit and held == 0.0:
-            if direction == "rules" and abs(rot) >= low:
-                held = math.copysign(1.0, rot)
-            elif direction == "nearer" and sides is not None:
-                held = -1.0 if sides[1] < sides[0] else 1.0
-        return module_rule(rot, front, goal, held, commit, low, top, sides)
-
-    commitment.committed_turn = taken
-    try:
-        yield
-    finally:
-        commitment.committed_turn = module_rule
 
 
 def screen(agent: FACL, variant: dict[str, Any], episodes: int) -> dict[str, Any]:
@@ -84,7 +51,7 @@ def screen(agent: FACL, variant: dict[str, Any], episodes: int) -> dict[str, Any
         for name in TRAPS:
             _, runs = evaluate_agent(agent, gym.make(ENV_ID, scenario=name), [EVAL_SEED_BASE])
             result, path = runs[0]
-            out[f"{name}_escaped"] = _escaped(name, path.xy, result.outcome == "collision")
+            out[f"{name}_escaped"] = escaped(name, path.xy, result.outcome == "collision")
         summary = evaluate_env_id(ENV_ID, batch_policy(agent), episodes)[0]
     out["collision_free"] = summary["success_rate"]
     return out
@@ -134,7 +101,7 @@ def main() -> None:
     warnings.filterwarnings("ignore", message=".*is out of date.*")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     for seed in args.seeds:
-        agent = trained(seed, args.models, args.steps, env_id=ENV_ID)
+        agent = trained(ENV_ID, seed, args.models, args.steps)
         for variant in args.variants:
             line = {"seed": seed, "variant": variant, **screen(agent, variant, args.episodes)}
             print(json.dumps(line), flush=True)

@@ -37,12 +37,10 @@ from facl_nav.agents.facl import FACL
 from facl_nav.evaluation import batch_policy, eval_seeds, run_episodes, summarize
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from learn_facl import NOISE, evaluate_u  # noqa: E402
+from common import MODELS, NOISE, evaluate_u, trained  # noqa: E402
 
 ENV_ID = "facl_nav/FusedNavigation-v1"
 PROTOCOL_STEPS = 100_000
-#: Where the screens keep the models they learn (``--models``), outside the repository.
-MODELS = Path("/tmp/facl_nav_screen_models")
 #: A variant's value from which a constant is off (an escape that never ends or always starts).
 OFF = 1e8
 CONSTANTS = (
@@ -52,20 +50,6 @@ CONSTANTS = (
     "ESCAPE_LEAVE_M",
     "ESCAPE_GIVE_UP_M",
 )
-
-
-def trained(
-    seed: int, models: Path, steps: int, scenario: str = "random", env_id: str = ENV_ID
-) -> FACL:
-    """The model FACL learns with ``env_id``'s preset for ``steps`` on ``scenario`` from
-    ``seed``: loaded from ``models``, else learned and kept there (the screens' cache)."""
-    path = models / f"{env_id.split('/')[-1]}_{scenario}_seed{seed}_{steps}.npz"
-    if path.exists():
-        return FACL.load(path)
-    agent = FACL(gym.make(env_id, scenario=scenario), seed=seed).learn(steps)
-    models.mkdir(parents=True, exist_ok=True)
-    agent.save(path)
-    return agent
 
 
 def evaluate(agent: FACL, protocol: FACL, readout: str, episodes: int) -> dict[str, float]:
@@ -136,8 +120,8 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with args.out.open("a") as out:
         for seed in (int(s) for s in args.seeds.split(",")):
-            agent = trained(seed, args.models, args.steps)
-            protocol = trained(seed, args.models, PROTOCOL_STEPS, "cluttered")
+            agent = trained(ENV_ID, seed, args.models, args.steps)
+            protocol = trained(ENV_ID, seed, args.models, PROTOCOL_STEPS, "cluttered")
             cases: list[tuple[str, dict[str, Any]]] = [("committed", {})]
             cases += [("escape", variant) for variant in args.variants]
             for readout, variant in cases:

@@ -23,11 +23,17 @@ from pathlib import Path
 import facl_nav  # noqa: F401  (registers the ids)
 from facl_nav.evaluation import batch_policy
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from avoid_commit_screen import direction_rule  # noqa: E402
-from escape_screen import ENV_ID, MODELS, trained  # noqa: E402
-from learn_facl import DEFAULT_STEPS, evaluate, evaluate_u  # noqa: E402
+from common import (  # noqa: E402
+    DEFAULT_STEPS,
+    MODELS,
+    direction_rule,
+    evaluate,
+    evaluate_u,
+    trained,
+)
+
+ENV_ID = "facl_nav/FusedNavigation-v1"
 
 
 def main() -> None:
@@ -42,7 +48,7 @@ def main() -> None:
     warnings.filterwarnings("ignore", message=".*is out of date.*")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     for seed in (int(s) for s in args.seeds.split(",")):
-        policy = batch_policy(trained(seed, args.models, DEFAULT_STEPS["fused"]))
+        policy = batch_policy(trained(ENV_ID, seed, args.models, DEFAULT_STEPS["fused"]))
         for direction in ("rules", "nearer"):
             with direction_rule(direction):
                 maps = evaluate(policy, ENV_ID, args.episodes)

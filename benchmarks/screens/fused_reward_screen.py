@@ -106,7 +106,7 @@ def run_one(job):
         from pathlib import Path
 
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-        from learn_facl import evaluate_u
+        from common import evaluate_u
 
         m = evaluate_u(batch_policy(ag), "facl_nav/FusedNavigation-v0", 50)
         out["u"] = m["success_rate"]
