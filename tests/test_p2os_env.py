@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import facl_nav  # noqa: F401 - registers the env ids
+from facl_nav.envs import pioneer
 from facl_nav.envs.tasks import Command, Reading, make_task
 from facl_nav.p2os.emulator import P2OSEmulator, RobotModel
 
@@ -71,11 +72,17 @@ def test_actions_become_vel_and_rvel_paced_to_the_sip_cycle(emulator: P2OSEmulat
     env = gym.make("facl_nav/P2OS-v0", task="goal_seeking", port=emulator.url, goal=(3.0, 0.0))
     try:
         env.reset()
-        t0 = time.monotonic()
+        link = env.unwrapped.link
+        last = link.latest()
         for _ in range(10):
+            sent_at = time.monotonic()
             _, _, _, _, info = env.step(np.array([0.5, 1.0], dtype=np.float32))
-        elapsed = time.monotonic() - t0
-        assert 0.8 < elapsed < 1.4  # ten 100 ms cycles
+            # each step waited for a SIP that came after its command, a new one (not the
+            # last step's) and at least half a SIP cycle newer: the step is the SIP cycle
+            state = env.unwrapped._state
+            assert state.seq > last.seq and state.stamp > sent_at
+            assert state.stamp - last.stamp >= 0.5 * pioneer.CONTROL_PERIOD
+            last = state
         assert info["command"] == (10.0, 350.0)
         assert ("VEL", 350) in commands(emulator) and ("RVEL", 10) in commands(emulator)
         x, y, th = info["pose"]

@@ -229,5 +229,8 @@ def test_signal_stops_the_robot(emulator: P2OSEmulator, sig: int) -> None:
     finally:
         kill_if_running(proc)
     assert proc.returncode != 0
+    # The child's last bytes may still be on their way to the emulator's thread; it logs a
+    # read before acting on it, so once CLOSE has closed the robot the whole stop is logged.
+    assert wait_until(lambda: not emulator.model.is_open, timeout=15), non_pulse(emulator.model)
     assert non_pulse(emulator.model)[-5:] == STOP_SEQUENCE
-    assert not emulator.model.is_open and emulator.model.setpoint == (0.0, 0.0)
+    assert emulator.model.setpoint == (0.0, 0.0)

@@ -60,8 +60,9 @@ def signal_at(link: P2OSLink, index: int, fire: Callable[[], None]) -> list[tupl
 
 
 def assert_one_stop(emu: P2OSEmulator) -> None:
-    assert wait_until(lambda: not emu.model.is_open)
-    time.sleep(0.05)
+    # The emulator logs a read's bytes before it acts on them, so once CLOSE has closed
+    # the robot the whole stop is in the log (the stop can take up to HALT_CONFIRM_S).
+    assert wait_until(lambda: not emu.model.is_open, timeout=15), packets_after_open(emu)
     sent = packets_after_open(emu)
     assert sent[-5:] == STOP, sent
     assert sent.count("CLOSE") == 1 and sent.count("ENABLE 0") == 1, sent
@@ -232,8 +233,10 @@ def test_a_stop_landing_in_the_middle_of_a_write_leaves_a_connection_error(
 def test_emulator_logs_exactly_the_bytes_the_link_wrote(emulator: P2OSEmulator) -> None:
     link = driving_link(emulator)
     link.close()
-    time.sleep(0.05)
-    assert emulator.received_bytes(1) == b"".join(p for _, p in link.sent)
+    written = b"".join(p for _, p in link.sent)
+    # the emulator reads on its own thread: wait until it has all of it (or 15 s)
+    wait_until(lambda: emulator.received_bytes(1) == written, timeout=15)
+    assert emulator.received_bytes(1) == written
 
 
 # ----------------------------------------------------------------------------- the report
