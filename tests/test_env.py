@@ -47,8 +47,13 @@ def test_make_with_module_prefix_in_a_spawned_process(env_id):
     queue = ctx.Queue()
     proc = ctx.Process(target=_make_in_fresh_process, args=(env_id, queue))
     proc.start()
-    spec_id, shape = queue.get(timeout=120)
-    proc.join(timeout=30)
+    try:
+        spec_id, shape = queue.get(timeout=120)
+        proc.join(timeout=30)
+    finally:
+        if proc.is_alive():  # never leave it behind if the test failed
+            proc.kill()
+            proc.join()
     assert spec_id == env_id and proc.exitcode == 0
     assert shape == gym.make(env_id).observation_space.shape
 

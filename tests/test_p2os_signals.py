@@ -32,7 +32,7 @@ from typing import Any
 
 import gymnasium as gym
 import pytest
-from helpers import kill_if_running, wait_until
+from helpers import ProcessGroup, kill_if_running, wait_until
 
 import facl_nav  # noqa: F401 - registers the env ids
 from facl_nav.agents.facl import FACL
@@ -144,13 +144,15 @@ class Driver:
 
     def __init__(self, model: Path) -> None:
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
-        self.proc = subprocess.Popen(
+        # its own process group: the runs it forks are in it, and close() ends them all
+        self.group = ProcessGroup(
             [sys.executable, "-c", DRIVER],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             text=True,
             env=env,
         )
+        self.proc = self.group.proc
         assert self.ask_line() == {"ready": True}
         self.ask({"op": "warm", "model": str(model)})
 
@@ -165,13 +167,15 @@ class Driver:
         return self.ask_line()
 
     def close(self) -> None:
-        self.proc.stdin.close()
+        """End the driver (EOF on its stdin), then whatever is left of its group (a run a
+        failed trial left driving), and check that nothing is."""
         try:
+            self.proc.stdin.close()
             self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
         finally:
-            if self.proc.poll() is None:
-                self.proc.kill()
-                self.proc.wait()
+            self.group.stop()
 
 
 @dataclass
