@@ -1,12 +1,15 @@
-"""The README's indoor figure: FACL, Bug2 and the oracle on the same held-out floors.
+"""The README's indoor figure: FACL, FACL in the map supervisor, Bug2 and the oracle on the
+same held-out floors.
 
 Run:  python benchmarks/indoor_figure.py [--seed 0] [--steps 300000] [--floors 100000,100001,100002]
           [--out docs/indoor_floors.png]
 
 FACL is trained with the preset of ``facl_nav/IndoorNavigation-v1`` (``FACL(env,
 seed=SEED).learn(STEPS)``), then every agent drives each held-out floor greedily, its policy
-state passed back at every step; each panel draws the floor, the start (with its heading),
-the goal and the three paths, each labelled with how its episode ended.
+state passed back at every step: FACL with its preset, the same rules inside the sonar map
+and planner (``FACL+map``, :mod:`facl_nav.agents.mapper`), Bug2 and the oracle. Each panel
+draws the floor, the start (with its heading), the goal and the four paths, each labelled
+with how its episode ended.
 """
 
 from __future__ import annotations
@@ -24,10 +27,16 @@ import numpy as np  # noqa: E402
 import facl_nav  # noqa: E402, F401
 from facl_nav.agents.facl import FACL  # noqa: E402
 from facl_nav.agents.handwritten import get_handwritten  # noqa: E402
+from facl_nav.agents.mapper import MapSupervisor, wrap_env  # noqa: E402
 from facl_nav.evaluation import batch_policy, run_episodes  # noqa: E402
 
 ENV_ID = "facl_nav/IndoorNavigation-v1"
-COLOURS = {"FACL": "tab:orange", "bug2": "tab:blue", "oracle": "tab:green"}
+COLOURS = {
+    "FACL": "tab:orange",
+    "FACL+map": "tab:purple",
+    "bug2": "tab:blue",
+    "oracle": "tab:green",
+}
 
 
 def drive(agent, env: gym.Env, seed: int) -> tuple[np.ndarray, str]:
@@ -45,7 +54,10 @@ def main() -> None:
     args = parser.parse_args()
     floors = [int(s) for s in args.floors.split(",")]
     facl = FACL(gym.make(ENV_ID), seed=args.seed).learn(args.steps)
-    agents = {"FACL": (facl, lambda env: env)}
+    agents = {
+        "FACL": (facl, lambda env: env),
+        "FACL+map": (MapSupervisor(facl, wrap_env(gym.make(ENV_ID))), wrap_env),
+    }
     for name in ("bug2", "oracle"):
         entry = get_handwritten(name)
         agents[name] = (entry.build(entry.wrap(gym.make(ENV_ID))), entry.wrap)
@@ -73,7 +85,10 @@ def main() -> None:
         ax.set_ylabel("y (m)")
         ax.set_aspect("equal")
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, ncol=2)
-    fig.suptitle(f"{ENV_ID}: FACL (seed {args.seed}, {args.steps:,} steps), Bug2, the oracle")
+    fig.suptitle(
+        f"{ENV_ID}: FACL (seed {args.seed}, {args.steps:,} steps) alone and in the map "
+        "supervisor, Bug2, the oracle"
+    )
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=80)
