@@ -228,32 +228,25 @@ def table(args: argparse.Namespace) -> str:
             r = next((r for r in rows if r["agent"] == name), None)
             if r is not None and (best is None or r["success_rate"] > best["success_rate"]):
                 best = r
-        for learned in LEARNED:
-            facl = [r for r in rows if r["agent"] == learned]
-            if best is None or not facl:
-                continue
-            b = np.array([o == "success" for o in best["outcomes"]], dtype=float)
-            a = np.mean([[o == "success" for o in r["outcomes"]] for r in facl], axis=0)
-            mean, lo, hi = _paired_difference(a, b)
-            lines.append("")
-            lines.append(
-                f"{learned} (per episode, the mean over its seeds) minus {best['agent']}, the "
-                f"best hand-written competitor, paired: {100 * mean:+.1f} points, 95 % "
-                f"bootstrap interval [{100 * lo:+.1f}, {100 * hi:+.1f}]."
-            )
-        for learned, twin in TWINS:
+        pairs = [(learned, best, "the best hand-written competitor") for learned in LEARNED]
+        pairs += [
+            (learned, next((r for r in rows if r["agent"] == twin), None),
+             "the same memory around the hand-written rule")
+            for learned, twin in TWINS
+        ]  # fmt: skip
+        for learned, other, what in pairs:
             ls = [r for r in rows if r["agent"] == learned]
-            t = next((r for r in rows if r["agent"] == twin), None)
-            if ls and t is not None:
-                b = np.array([o == "success" for o in t["outcomes"]], dtype=float)
-                a = np.mean([[o == "success" for o in r["outcomes"]] for r in ls], axis=0)
-                mean, lo, hi = _paired_difference(a, b)
-                lines.append("")
-                lines.append(
-                    f"{learned} minus {twin} (the same memory around the hand-written rule), "
-                    f"paired: {100 * mean:+.1f} points, 95 % bootstrap interval "
-                    f"[{100 * lo:+.1f}, {100 * hi:+.1f}]."
-                )
+            if not ls or other is None:
+                continue
+            b = np.array([o == "success" for o in other["outcomes"]], dtype=float)
+            a = np.mean([[o == "success" for o in r["outcomes"]] for r in ls], axis=0)
+            mean, lo, hi = _paired_difference(a, b)
+            lines += [
+                "",
+                f"{learned} (per episode, the mean over its seeds) minus {other['agent']} "
+                f"({what}), paired: {100 * mean:+.1f} points, 95 % bootstrap interval "
+                f"[{100 * lo:+.1f}, {100 * hi:+.1f}].",
+            ]
         lines.append("")
     runs = dict.fromkeys((r["commit"], r["command"], r["machine"]) for r in records)
     lines.append("Recorded by:")
