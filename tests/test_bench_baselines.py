@@ -21,7 +21,8 @@ def test_table_covers_every_algorithm_and_task() -> None:
             json.dumps(baselines.describe_hyperparameters(params))  # recordable
             assert baselines.action_type(algo, env_id) in ("discrete", "continuous")
     assert {baselines.action_type("dqn", t) for t in baselines.TASK_IDS} == {"discrete"}
-    assert {baselines.action_type("sac", t) for t in baselines.TASK_IDS} == {"continuous"}
+    for algo in ("sac", "td3"):
+        assert {baselines.action_type(algo, t) for t in baselines.TASK_IDS} == {"continuous"}
     # DQN is not run with SB3's defaults (which do not learn small tasks).
     dqn = baselines.hyperparameters("dqn", baselines.GOAL)
     assert dqn["learning_starts"] == 1000 and dqn["train_freq"] == 16
@@ -39,7 +40,7 @@ V0_V1_TWINS = [
 
 
 @pytest.mark.parametrize("v0, v1, task", V0_V1_TWINS)
-@pytest.mark.parametrize("algo", ["ppo", "dqn", "a2c", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "dqn", "a2c", "sac", "td3"])
 def test_both_versions_of_a_behaviour_get_its_table_entry(
     algo: str, v0: str, v1: str, task: str
 ) -> None:
@@ -99,7 +100,7 @@ def test_linear_schedule_is_recorded_by_name() -> None:
     assert baselines.describe_hyperparameters(params)["learning_rate"] == "lin_0.001"
 
 
-@pytest.mark.parametrize("algo", ["ppo", "dqn", "a2c", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "dqn", "a2c", "sac", "td3"])
 def test_make_baseline_on_cpu_with_fixed_threads(algo: str) -> None:
     model = baselines.make_baseline(algo, baselines.FUSED, seed=3, torch_threads=1)
     assert str(model.device) == "cpu"
@@ -114,8 +115,8 @@ def test_make_baseline_on_cpu_with_fixed_threads(algo: str) -> None:
 
 
 def test_make_baseline_errors() -> None:
-    with pytest.raises(ValueError, match="unknown SB3 algorithm 'td3'; allowed: ppo, dqn"):
-        baselines.make_baseline("td3", baselines.GOAL, seed=0)
+    with pytest.raises(ValueError, match="unknown SB3 algorithm 'ddpg'; allowed: ppo, dqn"):
+        baselines.make_baseline("ddpg", baselines.GOAL, seed=0)
     env = gym.make(baselines.AVOID, action_type="discrete")
     with pytest.raises(ValueError, match="n_envs > 1"):
         baselines.make_baseline("ppo", env, seed=0, n_envs=2)

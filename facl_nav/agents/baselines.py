@@ -1,4 +1,4 @@
-"""Stable-Baselines3 baselines (PPO, DQN, A2C, SAC) with one documented hyperparameter table.
+"""Stable-Baselines3 baselines (PPO, DQN, A2C, SAC, TD3) with one documented hyperparameter table.
 
 Everything an SB3 baseline needs to be compared fairly with FACL lives here:
 
@@ -6,8 +6,8 @@ Everything an SB3 baseline needs to be compared fairly with FACL lives here:
   The starting points are rl-baselines3-zoo's classic-control settings (``hyperparams/*.yml``
   of the zoo); what we changed and why is written next to each entry.
 * :data:`ACTION_TYPES`: the env action variant each algorithm uses on each behaviour
-  (``action_type=`` kwarg of the facl-nav envs). DQN needs ``"discrete"``; SAC needs
-  ``"continuous"``.
+  (``action_type=`` kwarg of the facl-nav envs). DQN needs ``"discrete"``; SAC and TD3
+  need ``"continuous"``.
 * :func:`task_of`: the behaviour of an env id (the ``task`` of its registration kwargs, or of
   the ``gym.make`` kwargs, or of an env). Both tables are keyed by behaviour (the task name:
   ``goal_seeking``, ``obstacle_avoidance``, ``fused``), so every reward version of a
@@ -92,6 +92,7 @@ ACTION_TYPES: dict[str, dict[str, str]] = {
     "dqn": {task: "discrete" for task in TASKS},
     "a2c": {task: "discrete" for task in TASKS},
     "sac": {task: "continuous" for task in TASKS},
+    "td3": {task: "continuous" for task in TASKS},
 }
 #: Variant for an env whose behaviour is not in the table.
 DEFAULT_ACTION_TYPES: dict[str, str] = {
@@ -99,6 +100,7 @@ DEFAULT_ACTION_TYPES: dict[str, str] = {
     "dqn": "discrete",
     "a2c": "discrete",
     "sac": "continuous",
+    "td3": "continuous",
 }
 
 
@@ -182,6 +184,10 @@ def _linear(start: float) -> Callable[[float], float]:
 # A2C: zoo CartPole-v1: n_envs 8, ent_coef 0 (the rest are SB3 defaults).
 # SAC: zoo Pendulum-v1: lr 1e-3 (the rest are SB3 defaults), with learning_starts lowered
 #   to 1000 to fit small budgets.
+# TD3: zoo Pendulum-v1 (td3.yml): lr 1e-3, gamma 0.98, Gaussian action noise of std 0.1
+#   ("noise_type: normal, noise_std: 0.1", here the key "noise_std", turned into SB3's
+#   NormalActionNoise by make_baseline), net [400, 300]; learning_starts lowered from
+#   10,000 to 1000 and buffer_size from 200k to 100k to fit small budgets, as for SAC.
 #: The discount of PPO and DQN on the fusion: FACL's (the paper's, section 4.3). The fused
 #: v1 reward pays up to 0.7 a step for turning towards the goal with the avoidance term
 #: silent, and 10 once on arriving: circling the goal forever is worth 0.7 / (1 - gamma),
@@ -224,6 +230,16 @@ _SAC_BASE: dict[str, Any] = {
     "learning_starts": 1000,
     "rescale_obs": True,
 }
+_TD3_BASE: dict[str, Any] = {
+    "n_envs": 1,
+    "learning_rate": 1e-3,
+    "gamma": 0.98,
+    "buffer_size": 100_000,
+    "learning_starts": 1000,
+    "noise_std": 0.1,
+    "policy_kwargs": {"net_arch": [400, 300]},
+    "rescale_obs": True,
+}
 
 #: algorithm -> behaviour -> keyword arguments (see the comments above for the sources).
 HYPERPARAMS: dict[str, dict[str, dict[str, Any]]] = {
@@ -239,6 +255,7 @@ HYPERPARAMS: dict[str, dict[str, dict[str, Any]]] = {
     },
     "a2c": {task: dict(_A2C_BASE) for task in TASKS},
     "sac": {task: dict(_SAC_BASE) for task in TASKS},
+    "td3": {task: dict(_TD3_BASE) for task in TASKS},
 }
 
 #: Settings for an env whose behaviour is not in the table (tests, user envs): the zoo's
@@ -248,6 +265,7 @@ DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
     "dqn": _DQN_BASE,
     "a2c": _A2C_BASE,
     "sac": _SAC_BASE,
+    "td3": _TD3_BASE,
 }
 
 ALGORITHMS = tuple(HYPERPARAMS)
@@ -257,9 +275,9 @@ def algorithm_class(algo: str) -> type:
     """The SB3 class of ``algo`` (``"ppo"`` -> ``PPO``, any case); an unknown name is a
     ValueError listing :data:`ALGORITHMS`. Imports Stable-Baselines3."""
     key = _check_algo(algo)
-    from stable_baselines3 import A2C, DQN, PPO, SAC
+    from stable_baselines3 import A2C, DQN, PPO, SAC, TD3
 
-    return {"ppo": PPO, "dqn": DQN, "a2c": A2C, "sac": SAC}[key]
+    return {"ppo": PPO, "dqn": DQN, "a2c": A2C, "sac": SAC, "td3": TD3}[key]
 
 
 #: What :func:`make_baseline` recorded of each model it built, read by
@@ -362,7 +380,7 @@ def make_baseline(
     """Build an SB3 model with the table's hyperparameters, on CPU.
 
     Args:
-        algo: ``"ppo"``, ``"dqn"``, ``"a2c"`` or ``"sac"``.
+        algo: ``"ppo"``, ``"dqn"``, ``"a2c"``, ``"sac"`` or ``"td3"``.
         env: an env id, an env factory (called once per ``n_envs`` copy), or an env
             (then ``n_envs`` is forced to 1). An id gets ``action_type`` from
             :data:`ACTION_TYPES` unless ``env_kwargs`` sets it.
@@ -372,7 +390,9 @@ def make_baseline(
         torch_threads: torch intra-op threads, set with :func:`configure_torch`.
         env_kwargs: kwargs for ``gym.make`` when ``env`` is an id; with a factory they only
             tell the behaviour (:func:`task_of`, e.g. ``task=`` of ``facl_nav/P2OS-v0``).
-        **overrides: replace table entries (``n_envs`` and ``rescale_obs`` included).
+        **overrides: replace table entries (``n_envs``, ``rescale_obs`` and ``noise_std``
+            included; ``noise_std`` is the std of a Gaussian action noise, SB3's
+            ``NormalActionNoise``, for the off-policy algorithms that take one).
 
     Returns:
         The SB3 model; :func:`baseline_info` ``(model)`` gives the behaviour whose table
@@ -408,6 +428,7 @@ def make_baseline(
     params.update(overrides)
     n_envs = int(params.pop("n_envs", 1))
     rescale = bool(params.pop("rescale_obs", False))
+    noise_std = params.pop("noise_std", None)
     if isinstance(env, gym.Env) and n_envs != 1:
         raise ValueError("pass an env factory or an id (not an env instance) to use n_envs > 1")
     threads = configure_torch(torch_threads)
@@ -417,7 +438,15 @@ def make_baseline(
         return wrap_observation(e) if rescale else e
 
     vec = DummyVecEnv([make_one for _ in range(n_envs)])
+    if noise_std is not None:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        dim = int(np.prod(vec.action_space.shape))
+        params["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, float(noise_std)))
     model = algorithm_class(key)("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, **params)
+    recorded = {k: v for k, v in params.items() if k != "action_noise"}
+    if noise_std is not None:
+        recorded["noise_std"] = float(noise_std)
     config = getattr(vec.envs[0].unwrapped, "task_config", None)
     _BUILT[model] = {
         "algo": key,
@@ -426,7 +455,7 @@ def make_baseline(
         "task_config": None if config is None else config.to_dict(),
         "n_envs": n_envs,
         "rescale_obs": rescale,
-        "hyperparameters": describe_hyperparameters(params),
+        "hyperparameters": describe_hyperparameters(recorded),
         "torch_threads": threads,
     }
     return model

@@ -1,7 +1,7 @@
 """Stable-Baselines3's callback protocol for :meth:`FACL.learn`, without importing SB3.
 
 ``FACL.learn(callback=...)`` takes what SB3's ``learn`` takes, and calls it as SB3's
-off-policy algorithms (DQN, SAC) do:
+off-policy algorithms (DQN, SAC, TD3) do:
 
 - an SB3 ``BaseCallback`` (``CheckpointCallback``, ``EvalCallback``,
   ``StopTrainingOnMaxEpisodes``, your own subclass, ...), or any object with its methods;

@@ -12,7 +12,7 @@
   :class:`facl_nav.envs.task_config.TaskConfig` as a dict) and the after-training
   evaluation.
 
-``--agent ppo|dqn|a2c|sac`` trains a Stable-Baselines3 model instead, with the project's
+``--agent ppo|dqn|a2c|sac|td3`` trains a Stable-Baselines3 model instead, with the project's
 hyperparameter table and action variant (:mod:`facl_nav.agents.baselines`), and writes
 ``model.zip``, ``monitor.csv``, ``learning_curve.png``, ``trajectories.png`` and
 ``summary.json``.
@@ -43,7 +43,7 @@ from facl_nav.evaluation import EVAL_SEED_BASE, episode_outcome, eval_seeds
 
 #: ``facl``, or a Stable-Baselines3 algorithm of :mod:`facl_nav.agents.baselines` (the
 #: ``baselines`` extra), trained with the project's hyperparameter table.
-AGENTS = ("facl", "ppo", "dqn", "a2c", "sac")
+AGENTS = ("facl", "ppo", "dqn", "a2c", "sac", "td3")
 
 
 def json_object_arg(text: str) -> dict[str, Any]:
@@ -92,7 +92,7 @@ Train an agent on one env and write into --out:
   summary.json        the command, parameters, timing, the task's settings and the
                       after-training evaluation
 
---agent ppo|dqn|a2c|sac trains a Stable-Baselines3 model with the project's table of
+--agent ppo|dqn|a2c|sac|td3 trains a Stable-Baselines3 model with the project's table of
 hyperparameters and action variant; it needs the 'baselines' extra
 (pip install 'facl-nav[baselines]')."""
 
@@ -386,7 +386,7 @@ def _sb3_eval_env(algo: str, env_id: str, kwargs: dict[str, Any]) -> gym.Env:
 
 
 def train_sb3(args: argparse.Namespace, out: Path, kwargs: dict[str, Any]) -> int:
-    """``facl-nav train --agent ppo|dqn|a2c|sac``: the SB3 model with the project's table.
+    """``facl-nav train --agent ppo|dqn|a2c|sac|td3``: the SB3 model with the project's table.
 
     Writes ``model.zip`` (SB3's format, with the task it learned in its ``facl_nav.json``
     member: :func:`facl_nav.agents.baselines.save_baseline`), ``monitor.csv`` (the first

@@ -3,7 +3,7 @@
 Modules, in the order data flows (the episodes and their metrics are
 :mod:`facl_nav.evaluation`'s, shared with ``facl-nav train`` and ``eval``):
 
-* :mod:`~facl_nav.bench.agents`: the agents the harness knows (FACL, PPO, DQN, A2C, SAC)
+* :mod:`~facl_nav.bench.agents`: the agents the harness knows (FACL, PPO, DQN, A2C, SAC, TD3)
   and how each is built, trained for an exact budget and evaluated.
 * :mod:`~facl_nav.bench.runner`: one run (env, agent, seed): training with periodic
   evaluation on held-out seeds; returns a JSON-friendly record, an error record on a crash.

@@ -7,7 +7,7 @@ factory and a seed, how to train it for an exact number of env steps, and which 
 
 * ``facl``: :class:`facl_nav.agents.facl.FACL` on the continuous action variant, with its
   own default parameters (the paper's, per task).
-* ``ppo``, ``dqn``, ``a2c``, ``sac``: Stable-Baselines3 with the table of
+* ``ppo``, ``dqn``, ``a2c``, ``sac``, ``td3``: Stable-Baselines3 with the table of
   :mod:`facl_nav.agents.baselines` (CPU, torch threads fixed).
 * ``rule``: the hand-written reactive rule of :mod:`facl_nav.agents.rule`, the floor every
   learner is compared with. It learns nothing: its budget is counted, no env step is taken,
@@ -190,7 +190,7 @@ AGENTS: dict[str, AgentEntry] = {
         learn=_facl_learn,
         describe=_facl_describe,
     ),
-    **{algo: _sb3_entry(algo) for algo in ("ppo", "dqn", "a2c", "sac")},
+    **{algo: _sb3_entry(algo) for algo in ("ppo", "dqn", "a2c", "sac", "td3")},
     "rule": AgentEntry(
         "rule",
         action_type=lambda env_id: "continuous",

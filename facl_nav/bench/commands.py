@@ -220,7 +220,7 @@ EXIT_CODES: dict[str, dict[int, str]] = {
     }
 }
 #: Agents that are Stable-Baselines3 algorithms (the 'baselines' extra).
-SB3_AGENTS = ("ppo", "dqn", "a2c", "sac")
+SB3_AGENTS = ("ppo", "dqn", "a2c", "sac", "td3")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -245,7 +245,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="agents, comma-separated; allowed: "
         + ", ".join(AGENTS)
         + ". The probability of improvement compares facl (or, if it is not listed, the first"
-        " agent) with each other agent. ppo, dqn, a2c and sac need the 'baselines' extra",
+        " agent) with each other agent. ppo, dqn, a2c, sac and td3 need the 'baselines' extra",
     )
     p.add_argument(
         "--seeds",

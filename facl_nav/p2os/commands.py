@@ -8,7 +8,7 @@ option and what is allowed); an error while serving ends it with a message (exit
 ``run`` drives a trained policy on a robot (a device path) or on the emulator
 (``socket://host:port``), in the task the model learned. The model is a FACL ``.npz``
 (:meth:`facl_nav.agents.facl.FACL.save`) or a Stable-Baselines3 ``.zip`` written by
-``facl-nav train --agent ppo|dqn|a2c|sac`` (:func:`facl_nav.agents.baselines.save_baseline`),
+``facl-nav train --agent ppo|dqn|a2c|sac|td3`` (:func:`facl_nav.agents.baselines.save_baseline`),
 told apart by content, not by suffix (:func:`facl_nav.agents.baselines.model_kind`); an
 SB3 model needs the ``baselines`` extra (without it: one line naming it, exit 2). The P2OS
 env is made from the model's saved task settings (behaviour, version, action variant,
