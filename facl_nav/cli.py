@@ -7,7 +7,7 @@ the epilog of the command's ``--help``.
 
 Every ``--help`` shows each option's default (:class:`HelpFormatter`). A command that
 needs an optional dependency that is not installed (Stable-Baselines3, pygame, Ray,
-TensorBoard, ...) ends with one line naming the extra to install and exit code
+TensorBoard, Optuna, ...) ends with one line naming the extra to install and exit code
 :data:`EXIT_MISSING_EXTRA`, not a traceback.
 """
 
@@ -24,6 +24,7 @@ from typing import Any
 COMMAND_MODULES = (
     "facl_nav.agents.commands",  # train, eval
     "facl_nav.bench.commands",  # bench
+    "facl_nav.tune.commands",  # tune
     "facl_nav.p2os.commands",  # p2os-sim, run
     "facl_nav.envs.commands",  # render
 )
@@ -37,6 +38,7 @@ OPTIONAL_MODULES: dict[str, tuple[str, str]] = {
     "tensorboard": ("TensorBoard", "tensorboard"),
     "ray": ("Ray", "ray"),
     "Box2D": ("Box2D", "box2d"),
+    "optuna": ("Optuna", "tune"),
 }
 #: Exit code of a command stopped because an optional dependency is not installed (the
 #: code argparse gives to bad arguments: the command cannot run as asked).

@@ -6,7 +6,8 @@ episode's outcome by one rule (:func:`episode_outcome`), draw held-out episodes 
 seed convention (:data:`EVAL_SEED_BASE`, :func:`eval_seeds`) and summarise them one way
 (:func:`summarize`). It sits below both the agents and the benchmark and imports neither.
 
-Seeds: evaluation episode ``k`` is ``env.reset(seed=EVAL_SEED_BASE + k)`` (100,000 + k).
+Seeds: evaluation episode ``k`` is ``env.reset(seed=EVAL_SEED_BASE + k)`` (100,000 + k);
+``facl-nav tune`` validates on ``VALIDATION_SEED_BASE + k`` (300,000 + k) instead.
 Training seeds are below :data:`EVAL_SEED_BASE`, so a training episode never meets an
 evaluation map. The seed draws the start, the goal and, on random maps, the map, so every
 agent meets the same held-out scenarios.
@@ -54,6 +55,12 @@ from facl_nav.registration import ENV_SPECS
 #: Seed of held-out evaluation episode 0 (episode k: ``EVAL_SEED_BASE + k``). Training
 #: seeds must be below it, so that they never equal an evaluation seed.
 EVAL_SEED_BASE = 100_000
+#: Seed of validation episode 0 (episode k: ``VALIDATION_SEED_BASE + k``), the episodes
+#: ``facl-nav tune`` scores its trials on: neither training seeds (below
+#: :data:`EVAL_SEED_BASE`) nor evaluation seeds (``EVAL_SEED_BASE + k`` for
+#: k < ``VALIDATION_SEED_BASE - EVAL_SEED_BASE``), so that tuning never looks at the maps
+#: the benchmark reports on.
+VALIDATION_SEED_BASE = 300_000
 
 #: The outcomes an episode can have (:func:`episode_outcome`).
 OUTCOMES = ("success", "collision", "timeout", "other")
@@ -102,6 +109,13 @@ def eval_seeds(episodes: int, base: int = EVAL_SEED_BASE) -> list[int]:
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 0:
         raise ValueError(f"episodes must be an integer >= 0, got {episodes!r}")
     return [base + k for k in range(episodes)]
+
+
+def validation_seeds(episodes: int) -> list[int]:
+    """The reset seeds of ``episodes`` validation episodes: ``VALIDATION_SEED_BASE``,
+    ``+ 1``, ... (disjoint from the training seeds, and from the evaluation seeds of any
+    evaluation of fewer than ``VALIDATION_SEED_BASE - EVAL_SEED_BASE`` episodes)."""
+    return eval_seeds(episodes, VALIDATION_SEED_BASE)
 
 
 def episode_outcome(

@@ -146,7 +146,7 @@ def test_an_optional_module_missing_deep_inside_a_command_is_named(
 
 def test_the_all_extra_installs_every_extra_and_dev_adds_the_test_tools() -> None:
     EXTRAS = _extras()  # noqa: N806
-    runtime = {"render", "baselines", "tensorboard", "bench", "ray", "box2d"}
+    runtime = {"render", "baselines", "tensorboard", "bench", "ray", "box2d", "tune"}
     assert runtime | {"all", "test", "dev"} == set(EXTRAS)
     (all_line,) = EXTRAS["all"]
     assert all_line.startswith("facl-nav[")

@@ -271,6 +271,10 @@ DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
 ALGORITHMS = tuple(HYPERPARAMS)
 
 
+#: The ``noise_type`` values :func:`make_baseline` takes (as rl-baselines3-zoo names them).
+NOISE_TYPES = ("normal", "ornstein-uhlenbeck", None)
+
+
 def algorithm_class(algo: str) -> type:
     """The SB3 class of ``algo`` (``"ppo"`` -> ``PPO``, any case); an unknown name is a
     ValueError listing :data:`ALGORITHMS`. Imports Stable-Baselines3."""
@@ -390,9 +394,10 @@ def make_baseline(
         torch_threads: torch intra-op threads, set with :func:`configure_torch`.
         env_kwargs: kwargs for ``gym.make`` when ``env`` is an id; with a factory they only
             tell the behaviour (:func:`task_of`, e.g. ``task=`` of ``facl_nav/P2OS-v0``).
-        **overrides: replace table entries (``n_envs``, ``rescale_obs`` and ``noise_std``
-            included; ``noise_std`` is the std of a Gaussian action noise, SB3's
-            ``NormalActionNoise``, for the off-policy algorithms that take one).
+        **overrides: replace table entries (``n_envs``, ``rescale_obs``, ``noise_std`` and
+            ``noise_type`` included: ``noise_std`` is the std of an action noise for the
+            off-policy algorithms that take one, of :data:`NOISE_TYPES` ``noise_type``,
+            ``"normal"`` by default, SB3's ``NormalActionNoise``; ``None`` for none).
 
     Returns:
         The SB3 model; :func:`baseline_info` ``(model)`` gives the behaviour whose table
@@ -429,6 +434,9 @@ def make_baseline(
     n_envs = int(params.pop("n_envs", 1))
     rescale = bool(params.pop("rescale_obs", False))
     noise_std = params.pop("noise_std", None)
+    noise_type = params.pop("noise_type", "normal")
+    if noise_type not in NOISE_TYPES:
+        raise ValueError(f"noise_type must be one of {NOISE_TYPES}, got {noise_type!r}")
     if isinstance(env, gym.Env) and n_envs != 1:
         raise ValueError("pass an env factory or an id (not an env instance) to use n_envs > 1")
     threads = configure_torch(torch_threads)
@@ -438,15 +446,17 @@ def make_baseline(
         return wrap_observation(e) if rescale else e
 
     vec = DummyVecEnv([make_one for _ in range(n_envs)])
-    if noise_std is not None:
-        from stable_baselines3.common.noise import NormalActionNoise
+    if noise_std is not None and noise_type is not None:
+        from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 
         dim = int(np.prod(vec.action_space.shape))
-        params["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, float(noise_std)))
+        noise = NormalActionNoise if noise_type == "normal" else OrnsteinUhlenbeckActionNoise
+        params["action_noise"] = noise(np.zeros(dim), np.full(dim, float(noise_std)))
     model = algorithm_class(key)("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, **params)
     recorded = {k: v for k, v in params.items() if k != "action_noise"}
     if noise_std is not None:
         recorded["noise_std"] = float(noise_std)
+        recorded["noise_type"] = noise_type
     config = getattr(vec.envs[0].unwrapped, "task_config", None)
     _BUILT[model] = {
         "algo": key,
