@@ -92,6 +92,17 @@ def test_bench_without_its_extras(
     assert not (tmp_path / "bench").exists()  # refused before anything ran
 
 
+def test_tune_without_optuna(tmp_path: Path) -> None:
+    result = _run_without(
+        ["optuna"],
+        ["tune", "--env", "facl_nav/GoalSeeking-v1", "--agent", "facl", "--trials", "2",
+         "--steps", "300", "--out", str(tmp_path / "tune"), "--no-progress"],
+        tmp_path,
+    )  # fmt: skip
+    _assert_names_extra(result, "tune")
+    assert not (tmp_path / "tune" / "study.db").exists()
+
+
 def test_render_without_pygame(tmp_path: Path) -> None:
     result = _run_without(["pygame"], ["render", "--out", str(tmp_path / "f.png")], tmp_path)
     _assert_names_extra(result, "render")
@@ -179,5 +190,5 @@ def test_ci_runs_the_readme_test_command() -> None:
 
 def test_readme_names_the_extra_of_each_command() -> None:
     readme = (ROOT / "README.md").read_text()
-    for extra in ("render", "baselines", "tensorboard", "ray", "all"):
+    for extra in ("render", "baselines", "tensorboard", "ray", "tune", "all"):
         assert f"facl-nav[{extra}]" in readme, extra
