@@ -31,7 +31,7 @@ def test_per_agent_values_parse_and_resolve() -> None:
     "argv, message",
     [
         (["--steps", "ppo=0", "--eval-every", "8"], "expected a positive integer (>= 1), got 0"),
-        (["--steps", "td3=8", "--eval-every", "8"], "unknown agent 'td3'"),
+        (["--steps", "ddpg=8", "--eval-every", "8"], "unknown agent 'ddpg'"),
         (["--steps", "8,8", "--eval-every", "8"], "'*' given twice"),
         (["--steps", "8", "--eval-every", "8", "--eval-points", "2"], "not allowed with"),
         (["--steps", "8"], "one of the arguments --eval-every --eval-points is required"),
