@@ -38,12 +38,13 @@ NOWHERE = "socket://127.0.0.1:1"  # nothing listens: a run that got there connec
 TINY = {
     "ppo": ("continuous", {"n_envs": 1, "n_steps": 64, "batch_size": 64, "n_epochs": 2}),
     "dqn": ("discrete", {"learning_starts": 64, "train_freq": 16, "gradient_steps": 1}),
+    "td3": ("continuous", {"learning_starts": 64, "train_freq": 16, "gradient_steps": 1}),
 }
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """A PPO (continuous) and a DQN (discrete) model, 256 steps each, trained and saved by
+    """A PPO (continuous), a DQN (discrete) and a TD3 model, 256 steps each, trained and saved by
     ``facl-nav train`` itself."""
     models = {}
     for algo, (action_type, params) in TINY.items():
