@@ -36,7 +36,7 @@ TINY = ["--seeds", "2", "--steps", "320", "--eval-every", "320", "--eval-episode
         (["--env", "facl_nav/P2OS-v0"], "unknown env id 'facl_nav/P2OS-v0'; allowed:"),
         (["--env", "all-v3"], "unknown env id 'all-v3'; allowed:"),
         (["--env", "all,facl_nav/FusedNavigation-v1"], "env id listed twice"),
-        (["--env", "all", "--agents", "facl,ddpg"], "unknown agent 'ddpg'; allowed: facl, ppo, dqn"),
+        (["--env", "all", "--agents", "facl,ddpg"], "unknown agent 'ddpg'; allowed: facl, ppo"),
         (["--env", "all", "--agents", "ppo,ppo"], "agent listed twice"),
         (["--env", "all", "--steps", "0"], "--steps: expected a positive integer (>= 1), got 0"),
         (["--env", "all", "--seeds", "-2"], "--seeds: expected a positive integer (>= 1), got -2"),
