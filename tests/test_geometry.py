@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from facl_nav.envs import geometry
 from facl_nav.envs.pioneer import SONAR_MOUNTS, SONAR_MOUNTS_MM_DEG
@@ -108,3 +109,40 @@ def test_polygon_self_intersection_finds_a_touching_or_crossing_pair(poly, pairs
     i, j, examined = geometry.polygon_self_intersection(np.array(poly, dtype=np.float64))
     assert ((i, j) in pairs) if pairs else (i, j) == (-1, -1)
     assert examined <= len(poly) * (len(poly) - 1) // 2
+
+
+@njit(cache=False)
+def _per_ray_sonar_ranges(x, y, theta, mounts, ray_offsets, segs, min_range, max_range):
+    """The sonar kernel as it was written before issue 22: ray_segments_hit ray by ray."""
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.empty(mounts.shape[0])
+    for i in range(mounts.shape[0]):
+        ox = x + c * mounts[i, 0] - s * mounts[i, 1]
+        oy = y + s * mounts[i, 0] + c * mounts[i, 1]
+        best = max_range
+        for j in range(ray_offsets.shape[0]):
+            a = theta + mounts[i, 2] + ray_offsets[j]
+            best = min(best, geometry.ray_segments_hit(ox, oy, np.cos(a), np.sin(a), segs))
+        out[i] = max(best, min_range)
+    return out
+
+
+def test_sonar_ranges_are_the_nearest_ray_hits_bit_for_bit():
+    """The sonar kernel shares the per-mount arithmetic between its rays and tells hits
+    behind a mount by sign; its ranges are those of ray_segments_hit, ray by ray, exactly."""
+    from facl_nav.envs.pioneer import SONAR_MAX_RANGE, SONAR_MIN_RANGE
+    from facl_nav.envs.scenarios import random_cluttered
+    from facl_nav.envs.world import _ray_offsets
+
+    rng = np.random.default_rng(5)
+    square = np.array([[1.0, -1.0, 1.0, 1.0], [0.0, 0.0, 2.0, 0.0], [0.5, 0.0, 0.5, 3.0]])
+    cases = [(square, 0.0, 0.0, a) for a in (0.0, math.pi / 2, math.pi, -math.pi / 2)]
+    for k in range(20):
+        segs = random_cluttered(np.random.default_rng(k)).segments
+        cases += [(segs, *rng.uniform(0.0, 10.0, 2), rng.uniform(-50.0, 50.0)) for _ in range(20)]
+    for segs, x, y, theta in cases:
+        for n in (1, 5, 6):
+            args = (x, y, theta, SONAR_MOUNTS, _ray_offsets(n), segs)
+            args += (SONAR_MIN_RANGE, SONAR_MAX_RANGE)
+            expected = _per_ray_sonar_ranges(*args)
+            assert geometry.sonar_ranges(*args).tobytes() == expected.tobytes(), (x, y, theta, n)

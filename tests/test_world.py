@@ -218,3 +218,26 @@ def test_a_space_still_held_elsewhere_is_not_recycled():
     assert not held.idle()  # its world is gone, but the space is still in use
     del kept_space, kept_body
     assert held.idle()
+
+
+def test_a_robot_clear_of_the_map_holds_no_contact():
+    """World.step reads pymunk's contacts only within CONTACT_TOLERANCE of the map: pymunk
+    keeps none beyond it (the contacts of the last step's end, where the circle overlaps a
+    segment), checked while driving at random into walls and corners."""
+    from facl_nav.envs.scenarios import random_cluttered
+
+    touching = clear = 0
+    for k in range(10):
+        scenario = random_cluttered(np.random.default_rng(k))
+        world = World(scenario)
+        world.set_pose(*scenario.start)
+        for v, turn in np.random.default_rng(k).uniform(-1, 1, (200, 2)):
+            world.step(0.35 * (v + 1), turn, 0.1)
+            arbiters = []
+            world.body.each_arbiter(arbiters.append)
+            if world.clearance() > CONTACT_TOLERANCE:
+                clear += 1
+                assert arbiters == [], k
+            else:
+                touching += bool(arbiters)
+    assert touching > 50 and clear > 500

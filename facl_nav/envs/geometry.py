@@ -50,19 +50,48 @@ def sonar_ranges(
     ``mounts`` is (S, 3): x, y (m) and heading (rad) in the robot frame; ``ray_offsets``
     (rad) are the ray directions across the beam relative to the mount heading.
     A ray with no echo within ``max_range`` reads ``max_range``.
+
+    Each ray's hits are :func:`ray_segments_hit`'s, with the same arithmetic: the parts
+    that do not depend on the ray (the segment seen from the mount, the numerator of t)
+    are computed once per mount and segment, a hit behind the mount (t < 0) is told by
+    the signs of t's numerator and denominator, and u is divided out only for a hit
+    nearer than the best so far.
     """
     c = np.cos(theta)
     s = np.sin(theta)
+    n_rays = ray_offsets.shape[0]
+    dxs = np.empty(n_rays)
+    dys = np.empty(n_rays)
     out = np.empty(mounts.shape[0])
     for i in range(mounts.shape[0]):
         ox = x + c * mounts[i, 0] - s * mounts[i, 1]
         oy = y + s * mounts[i, 0] + c * mounts[i, 1]
-        best = max_range
-        for j in range(ray_offsets.shape[0]):
+        for j in range(n_rays):
             a = theta + mounts[i, 2] + ray_offsets[j]
-            d = ray_segments_hit(ox, oy, np.cos(a), np.sin(a), segs)
-            if d < best:
-                best = d
+            dxs[j] = np.cos(a)
+            dys[j] = np.sin(a)
+        best = max_range
+        for k in range(segs.shape[0]):
+            ax = segs[k, 0]
+            ay = segs[k, 1]
+            ex = segs[k, 2] - ax
+            ey = segs[k, 3] - ay
+            wx = ax - ox
+            wy = ay - oy
+            t_num = wx * ey - wy * ex
+            for j in range(n_rays):
+                dx = dxs[j]
+                dy = dys[j]
+                denom = dx * ey - dy * ex
+                if abs(denom) < _EPS:
+                    continue
+                if t_num != 0.0 and (t_num < 0.0) != (denom < 0.0):
+                    continue  # t = t_num / denom < 0: behind the mount
+                t = t_num / denom
+                if t < best:
+                    u = (wx * dy - wy * dx) / denom
+                    if 0.0 <= u <= 1.0:
+                        best = t
         if best < min_range:
             best = min_range
         out[i] = best

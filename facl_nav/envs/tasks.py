@@ -304,6 +304,12 @@ class Task:
         self._obs_low = self.observation_space.low.astype(np.float64).tolist()
         self._obs_high = self.observation_space.high.astype(np.float64).tolist()
         self._n_box = self.action_space.shape[0] if self.action_type == "continuous" else 0
+        #: The top rotation (deg/s) and translation (mm/s, None: the frontal law) that a
+        #: continuous action of 1 decodes to.
+        self._top_rotation = self.rotations_deg_s[-1]
+        self._top_translation = self.translations_mm_s[-1] if self.translations_mm_s else None
+        #: The reading the goal's bearing and distance (``_theta``, ``_rho``) are of.
+        self._judged: Reading | None = None
 
     # --- spaces ---------------------------------------------------------------------
     @property
@@ -374,7 +380,7 @@ class Task:
         if self.action_type == "discrete":
             rot, trans = self.discrete_command(self._discrete_index(action))
         else:
-            arr = np.asarray(action)
+            arr = action if type(action) is np.ndarray else np.asarray(action)
             if arr.shape != (self._n_box,):
                 if arr.size == self._n_box and arr.ndim <= 2:
                     arr = arr.reshape(self._n_box)
@@ -383,14 +389,17 @@ class Task:
                         f"a continuous action must have shape ({self._n_box},), got {arr.shape}"
                     )
             values = arr.tolist()
+            typed = arr.dtype.char in "efd"  # half, single, double: Python floats, checked finite
             for v in values:
-                if isinstance(v, bool) or not isinstance(v, (float, int)) or not math.isfinite(v):
+                if not typed and (isinstance(v, bool) or not isinstance(v, (float, int))):
+                    raise ValueError(f"the action must be finite numbers, got {values}")
+                if not math.isfinite(v):
                     raise ValueError(f"the action must be finite numbers, got {values}")
             a0 = min(1.0, max(-1.0, values[0]))
-            rot = a0 * self.rotations_deg_s[-1]
+            rot = a0 * self._top_rotation
             if self._n_box == 2:
                 a1 = min(1.0, max(-1.0, values[1]))
-                trans = (a1 + 1.0) * 0.5 * self.translations_mm_s[-1]
+                trans = (a1 + 1.0) * 0.5 * self._top_translation
             else:
                 trans = None
         if trans is None:
@@ -434,6 +443,7 @@ class Task:
         self._has_goal = goal is not None
         self._goal = (0.0, 0.0) if goal is None else (float(goal[0]), float(goal[1]))
         self._theta, self._rho = goal_polar(reading.pose, self._goal)
+        self._judged = reading
         sonar = reading.sonar.tolist()
         self._groups = sonar_groups(sonar)
         return self._observation(sonar, self._theta, self._rho)
@@ -453,7 +463,10 @@ class Task:
         }
 
     def distance_to_goal(self, reading: Reading) -> float:
-        """Distance (m) from the robot to the goal."""
+        """Distance (m) from the robot to the goal (kept from :meth:`reset` or :meth:`step`
+        for the reading they judged)."""
+        if reading is self._judged:
+            return self._rho
         return goal_polar(reading.pose, self._goal)[1]
 
     def step(self, reading: Reading, command: Command) -> StepResult:
@@ -475,6 +488,7 @@ class Task:
         success = reached if self.uses_goal else not reading.collision
         terminated = bool(reading.collision or reached)
         self._theta, self._rho = theta, rho
+        self._judged = reading
         self._groups = new_groups
         obs = self._observation(sonar, theta, rho)
         return StepResult(obs, reward, terminated, bool(success), terms)
@@ -544,10 +558,11 @@ class Task:
             values += (theta, rho)
         if self.include_raw_sonar:
             values += sonar
-        lo, hi = self._obs_low, self._obs_high
-        return np.array(
-            [min(top, max(bottom, v)) for v, bottom, top in zip(values, lo, hi)], dtype=np.float32
-        )
+        clipped = []  # min(top, max(bottom, v)) (a NaN to bottom), without the two calls
+        for v, bottom, top in zip(values, self._obs_low, self._obs_high):
+            v = v if v > bottom else bottom
+            clipped.append(v if v < top else top)
+        return np.array(clipped, dtype=np.float32)
 
 
 class GoalSeeking(Task):

@@ -54,6 +54,12 @@ POOL_SIZE = 32
 #: A robot closer than its step's travel plus this (m) to a wall may touch it in the step.
 CONTACT_MARGIN = 0.05
 
+# The setters of pymunk's Body properties, called directly by the step: ``body.velocity =
+# v`` goes through a pass-through ``__setattr__`` (pymunk's typing mixin) that costs about
+# as much as the setter itself.
+_set_velocity = pymunk.Body.velocity.fset
+_set_angular_velocity = pymunk.Body.angular_velocity.fset
+
 
 @functools.lru_cache(maxsize=8)
 def _ray_offsets(n: int) -> np.ndarray:
@@ -238,8 +244,9 @@ class World:
         self._sim = sim
         self.space, self.body = sim.space, sim.body
         self._normals: list[tuple[float, float]] = []
-        #: The last distance (m) from the robot's centre to the map, and where: (x, y, d).
-        self._gap: tuple[float, float, float] | None = None
+        #: The distance (m) from the robot's centre to the map where the robot is now (a
+        #: reading's), None once it has moved (a step, a new pose) until the next reading.
+        self._gap: float | None = None
 
     # pymunk objects are rebuilt on unpickling; the body's full state is carried over.
     def __getstate__(self) -> dict[str, Any]:
@@ -266,6 +273,7 @@ class World:
         self.body = self._sim.body
         _place(self.body, float(x), float(y), float(theta))
         self.space.reindex_shapes_for_body(self.body)
+        self._gap = None
 
     @property
     def pose(self) -> np.ndarray:
@@ -285,20 +293,24 @@ class World:
         body = self.body
         h = dt / SUBSTEPS
         for _ in range(SUBSTEPS):
-            if not self._sim.in_order:
-                if self._known_distance() - RADIUS <= abs(v) * h + CONTACT_MARGIN:
-                    self._sim.put_in_order()
+            clearance = self._known_distance() - RADIUS
+            if not self._sim.in_order and clearance <= abs(v) * h + CONTACT_MARGIN:
+                self._sim.put_in_order()
             a = body.angle
             vx, vy = v * math.cos(a), v * math.sin(a)
-            self._normals.clear()
-            body.each_arbiter(self._collect_normal)
-            for nx, ny in self._normals:
-                into = vx * nx + vy * ny
-                if into > 0.0:
-                    vx, vy = vx - into * nx, vy - into * ny
-            body.velocity = (vx, vy)
-            body.angular_velocity = w
+            # pymunk's contacts are those of the last step's end, where the circle overlaps
+            # a segment: none while the robot is clear of every one (no arbiters to read).
+            if clearance <= CONTACT_TOLERANCE:
+                self._normals.clear()
+                body.each_arbiter(self._collect_normal)
+                for nx, ny in self._normals:
+                    into = vx * nx + vy * ny
+                    if into > 0.0:
+                        vx, vy = vx - into * nx, vy - into * ny
+            _set_velocity(body, (vx, vy))
+            _set_angular_velocity(body, w)
             self.space.step(h)
+            self._gap = None
 
     def _collect_normal(self, arbiter: pymunk.Arbiter) -> None:
         """Record the unit normal (world frame) pointing from the robot into a contact."""
@@ -310,16 +322,13 @@ class World:
     def _distance(self) -> float:
         """Distance (m) from the robot's centre to the nearest wall or obstacle edge."""
         x, y = self.body.position
-        gap = float(geometry.point_segments_distance(x, y, self.segments))
-        self._gap = (x, y, gap)
-        return gap
+        self._gap = float(geometry.point_segments_distance(x, y, self.segments))
+        return self._gap
 
     def _known_distance(self) -> float:
-        """:meth:`_distance`, reusing the last one computed at this position."""
-        x, y = self.body.position
-        if self._gap is not None and self._gap[0] == x and self._gap[1] == y:
-            return self._gap[2]
-        return self._distance()
+        """:meth:`_distance`, that of the last reading while the robot has not moved since
+        (it moves by :meth:`step` and :meth:`set_pose`, not through ``body``)."""
+        return self._distance() if self._gap is None else self._gap
 
     def clearance(self) -> float:
         """Gap (m) between the robot's circle and the nearest wall or obstacle edge."""
@@ -368,7 +377,7 @@ class World:
             x, y, a, SONAR_MOUNTS, self.ray_offsets, self.segments,
             SONAR_MIN_RANGE, SONAR_MAX_RANGE,
         )  # fmt: skip
-        self._gap = (x, y, gap)
+        self._gap = gap
         if self.sonar_noise_std > 0 or self.sonar_dropout > 0:
             ranges = self._corrupt(ranges, rng)
         pose = np.array([x, y, wrap_angle(a)])
