@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -113,9 +113,8 @@ class Command:
     trans_mm_s: float
 
 
-@dataclass(frozen=True)
-class StepResult:
-    """The task's verdict on one transition."""
+class StepResult(NamedTuple):
+    """The task's verdict on one transition (a named tuple: one is built every step)."""
 
     observation: np.ndarray
     reward: float
@@ -137,7 +136,11 @@ def wrap_angle(a: float) -> float:
 def sonar_groups(sonar: np.ndarray | list[float]) -> list[float]:
     """The four avoidance inputs (m): min(d90,d50), min(d30,d10), min(g10,g30), min(g90,g50)."""
     s = sonar.tolist() if isinstance(sonar, np.ndarray) else sonar
-    return [min(s[a], s[b]) for a, b in SONAR_GROUPS]
+    groups = []
+    for a, b in SONAR_GROUPS:  # min(s[a], s[b]), without the call (a third of the time)
+        first, second = s[a], s[b]
+        groups.append(second if second < first else first)
+    return groups
 
 
 def side_distances(groups: Sequence[float] | np.ndarray) -> tuple[float, float]:
@@ -155,11 +158,19 @@ def goal_polar(
     return wrap_angle(math.atan2(dy, dx) - pose[2]), math.hypot(dx, dy)
 
 
+def clamp(v: float, low: float, high: float) -> float:
+    """``min(high, max(low, v))`` for ``low < high`` (a NaN to ``low``), without the two
+    calls: the clips of every step."""
+    if not v > low:
+        return low
+    return v if v < high else high
+
+
 def frontal_speed(groups: list[float] | np.ndarray) -> float:
     """The avoidance translation law (mm/s), a ramp on the frontal distance (figure 5)."""
     front = min(groups[1], groups[2])
     span = FRONTAL_FULL_SPEED_DISTANCE - FRONTAL_STOP_DISTANCE
-    return MAX_TRANSLATION_MM_S * min(1.0, max(0.0, (front - FRONTAL_STOP_DISTANCE) / span))
+    return MAX_TRANSLATION_MM_S * clamp((front - FRONTAL_STOP_DISTANCE) / span, 0.0, 1.0)
 
 
 def goal_reward(
@@ -301,8 +312,10 @@ class Task:
         self._theta = 0.0
         self._rho = 0.0
         self._groups = [SONAR_MAX_RANGE] * 4
-        self._obs_low = self.observation_space.low.astype(np.float64).tolist()
-        self._obs_high = self.observation_space.high.astype(np.float64).tolist()
+        #: (low, high) of each observation entry, as floats.
+        self._obs_bounds = list(
+            zip(self.observation_space.low.tolist(), self.observation_space.high.tolist())
+        )
         self._n_box = self.action_space.shape[0] if self.action_type == "continuous" else 0
         #: The top rotation (deg/s) and translation (mm/s, None: the frontal law) that a
         #: continuous action of 1 decodes to.
@@ -395,11 +408,9 @@ class Task:
                     raise ValueError(f"the action must be finite numbers, got {values}")
                 if not math.isfinite(v):
                     raise ValueError(f"the action must be finite numbers, got {values}")
-            a0 = min(1.0, max(-1.0, values[0]))
-            rot = a0 * self._top_rotation
+            rot = clamp(values[0], -1.0, 1.0) * self._top_rotation
             if self._n_box == 2:
-                a1 = min(1.0, max(-1.0, values[1]))
-                trans = (a1 + 1.0) * 0.5 * self._top_translation
+                trans = (clamp(values[1], -1.0, 1.0) + 1.0) * 0.5 * self._top_translation
             else:
                 trans = None
         if trans is None:
@@ -558,11 +569,13 @@ class Task:
             values += (theta, rho)
         if self.include_raw_sonar:
             values += sonar
-        clipped = []  # min(top, max(bottom, v)) (a NaN to bottom), without the two calls
-        for v, bottom, top in zip(values, self._obs_low, self._obs_high):
-            v = v if v > bottom else bottom
-            clipped.append(v if v < top else top)
-        return np.array(clipped, dtype=np.float32)
+        for i, (bottom, top) in enumerate(self._obs_bounds):
+            v = values[i]  # to clamp(v, bottom, top), inline
+            if not v > bottom:
+                values[i] = bottom
+            elif not v < top:
+                values[i] = top
+        return np.array(values, dtype=np.float32)
 
 
 class GoalSeeking(Task):
