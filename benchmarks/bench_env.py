@@ -38,6 +38,9 @@ from facl_nav.envs import pioneer
 from facl_nav.envs.scenarios import get_scenario
 
 IDS = ("facl_nav/GoalSeeking-v0", "facl_nav/ObstacleAvoidance-v0", "facl_nav/FusedNavigation-v0")
+#: The fusion's v1 reward (the project's reading), timed beside v0 (issue 22: the goal is
+#: 1.5x LunarLander-v3 for both).
+FUSED_V1 = "facl_nav/FusedNavigation-v1"
 INDOOR = "facl_nav/IndoorNavigation-v1"
 
 
@@ -151,14 +154,14 @@ def main() -> None:
         "LunarLander-v3": median(lambda: env_steps_per_second("LunarLander-v3", args.steps)),
         "bare pymunk loop": median(lambda: bare_pymunk_steps_per_second(args.steps // 4)),
     }
-    for env_id in IDS:
+    for env_id in (*IDS, FUSED_V1):
         results[env_id] = median(lambda env_id=env_id: env_steps_per_second(env_id, args.steps))
     results["FusedNavigation-v0 (cluttered, fixed map)"] = median(
         lambda: env_steps_per_second(IDS[2], args.steps, scenario="cluttered")
     )
     random_maps = {
         env_id: [timed_resets(env_id, n) for _ in range(args.repeats)]
-        for env_id, n in ((IDS[2], 1000), ("facl_nav/FusedNavigation-v1", 1000), (INDOOR, 300))
+        for env_id, n in ((IDS[2], 1000), (FUSED_V1, 1000), (INDOOR, 300))
     }
     resets = {
         "GoalSeeking-v0 (open field, random start/goal)": median(
@@ -197,6 +200,7 @@ def main() -> None:
         "resets_per_second": resets,
         "resets_per_cpu_second": resets_cpu,
         "fused_vs_lunarlander": results[IDS[2]] / lunar,
+        "fused_v1_vs_lunarlander": results[FUSED_V1] / lunar,
         "fused_vs_bare_pymunk": results[IDS[2]] / bare,
         "polygon_validation_s": validation,
         "polygon_validation_growth_1000_to_10000": growth,
