@@ -12,6 +12,7 @@ once a path search proves its goal reachable); the target for the last is 1,500 
 Random-map resets are also given per second of this process's CPU time, which other work
 on the machine does not lower.
 
+Step rates are the median of ``--repeats`` rounds, each timing every env once.
 Every env is made through ``gymnasium.make`` and driven with random actions drawn up front
 from its action space (so that the cost of ``Box.sample`` is not counted for anyone). The
 bare loop is the same scene (the ``cluttered`` scenario) and ray count (8 sonars x 5 rays)
@@ -150,15 +151,24 @@ def main() -> None:
     def median(f):
         return float(np.median([f() for _ in range(args.repeats)]))
 
-    results = {
-        "LunarLander-v3": median(lambda: env_steps_per_second("LunarLander-v3", args.steps)),
-        "bare pymunk loop": median(lambda: bare_pymunk_steps_per_second(args.steps // 4)),
+    step_runs = {
+        "LunarLander-v3": lambda: env_steps_per_second("LunarLander-v3", args.steps),
+        "bare pymunk loop": lambda: bare_pymunk_steps_per_second(args.steps // 4),
+        **{
+            env_id: lambda env_id=env_id: env_steps_per_second(env_id, args.steps)
+            for env_id in (*IDS, FUSED_V1)
+        },
+        "FusedNavigation-v0 (cluttered, fixed map)": lambda: env_steps_per_second(
+            IDS[2], args.steps, scenario="cluttered"
+        ),
     }
-    for env_id in (*IDS, FUSED_V1):
-        results[env_id] = median(lambda env_id=env_id: env_steps_per_second(env_id, args.steps))
-    results["FusedNavigation-v0 (cluttered, fixed map)"] = median(
-        lambda: env_steps_per_second(IDS[2], args.steps, scenario="cluttered")
-    )
+    # Repeats in rounds, every env once a round: a change in the machine's load between
+    # rounds shifts every env alike instead of the ones timed in it.
+    samples: dict[str, list[float]] = {name: [] for name in step_runs}
+    for _ in range(args.repeats):
+        for name, run in step_runs.items():
+            samples[name].append(run())
+    results = {name: float(np.median(runs)) for name, runs in samples.items()}
     random_maps = {
         env_id: [timed_resets(env_id, n) for _ in range(args.repeats)]
         for env_id, n in ((IDS[2], 1000), (FUSED_V1, 1000), (INDOOR, 300))
@@ -201,6 +211,9 @@ def main() -> None:
         "resets_per_cpu_second": resets_cpu,
         "fused_vs_lunarlander": results[IDS[2]] / lunar,
         "fused_v1_vs_lunarlander": results[FUSED_V1] / lunar,
+        "fused_vs_lunarlander_by_round": [
+            fused / lander for fused, lander in zip(samples[IDS[2]], samples["LunarLander-v3"])
+        ],
         "fused_vs_bare_pymunk": results[IDS[2]] / bare,
         "polygon_validation_s": validation,
         "polygon_validation_growth_1000_to_10000": growth,
