@@ -27,6 +27,7 @@ import argparse
 import json
 import math
 import platform
+import subprocess
 import time
 from pathlib import Path
 
@@ -141,6 +142,22 @@ def polygon_validation_seconds(n: int, jagged: bool) -> float:
     return time.perf_counter() - t0
 
 
+def code_commit() -> str | None:
+    """The git commit of the code measured (``+dirty`` with uncommitted changes), or None."""
+
+    def git(*args: str) -> str:
+        done = subprocess.run(
+            ["git", *args], cwd=Path(__file__).parent, capture_output=True, text=True, check=True
+        )
+        return done.stdout.strip()
+
+    try:
+        dirty = "+dirty" if git("status", "--porcelain") else ""
+        return git("rev-parse", "--short", "HEAD") + dirty
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000)
@@ -204,6 +221,7 @@ def main() -> None:
     lunar, bare = results["LunarLander-v3"], results["bare pymunk loop"]
     report = {
         "command": f"python benchmarks/bench_env.py --steps {args.steps} --repeats {args.repeats}",
+        "commit": code_commit(),
         "machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
         "facl_nav": facl_nav.__version__,
         "steps_per_second": results,
