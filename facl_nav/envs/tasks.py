@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -92,9 +91,9 @@ GOAL_REWARD_MODES = ("paper", "rotation")
 ACTION_TYPES = ("continuous", "discrete")
 
 
-@dataclass(frozen=True)
-class Reading:
-    """What a body reports after a control period.
+class Reading(NamedTuple):
+    """What a body reports after a control period (a named tuple: one is built every
+    step, and a tuple is built faster than a frozen dataclass).
 
     sonar: the 8 ranges (m), ring index 0..7; pose: x (m), y (m), theta (rad) in the
     world (or odometry) frame; collision: touching a wall, a bumper or a stall.
@@ -105,9 +104,9 @@ class Reading:
     collision: bool
 
 
-@dataclass(frozen=True)
-class Command:
-    """A velocity command: rotation (deg/s, + is CCW) and translation (mm/s)."""
+class Command(NamedTuple):
+    """A velocity command: rotation (deg/s, + is CCW) and translation (mm/s); a named
+    tuple, as :class:`Reading`."""
 
     rot_deg_s: float
     trans_mm_s: float
