@@ -111,11 +111,12 @@ def run_one(job):
         m = evaluate_u(batch_policy(ag), "facl_nav/FusedNavigation-v0", 50)
         out["u"] = m["success_rate"]
     if job.get("noise"):
-        m, _ = evaluate_agent(
-            ag,
-            gym.make("facl_nav/FusedNavigation-v0", sonar_noise_std=0.05, sonar_dropout=0.02),
-            eval_seeds(eps),
-        )
+        from pathlib import Path
+
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+        from common import NOISE
+
+        m, _ = evaluate_agent(ag, gym.make("facl_nav/FusedNavigation-v0", **NOISE), eval_seeds(eps))
         out["noisy"] = m["success_rate"]
     if job.get("save"):
         ag.save(job["save"] + f"_s{seed}.npz")
