@@ -221,6 +221,22 @@ def _ray_execute(spec_dict: dict[str, Any], progress_queue: Any) -> dict[str, An
     return execute_run(spec_dict, progress)
 
 
+def init_ray(address: str | None, workers: int) -> bool:
+    """Connect to the Ray cluster at ``address``, or start a local instance of ``workers``
+    CPUs, unless Ray is already initialised; True when this call started it (the caller
+    then shuts it down)."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    if address:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        # "local": a new instance, never a cluster that `ray start` left on this machine
+        ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    return True
+
+
 def run_ray(
     specs: Sequence[RunSpec],
     workers: int,
@@ -238,16 +254,7 @@ def run_ray(
         ) from exc
     if workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers}")
-    started_here = False
-    if not ray.is_initialized():
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            # "local": a new instance, never a cluster that `ray start` left on this machine
-            ray.init(
-                address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False
-            )
-        started_here = True
+    started_here = init_ray(address, workers)
     try:
         progress_queue = Queue()
         remote = ray.remote(num_cpus=1, max_retries=0)(_ray_execute)

@@ -525,15 +525,9 @@ def _run_ray(
 ) -> None:
     import ray
 
-    started = False
-    if not ray.is_initialized():
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(
-                address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False
-            )
-        started = True
+    from facl_nav.bench.backends import init_ray
+
+    started = init_ray(address, workers)
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(_pool_trial)
         refs = [remote.remote(config.to_dict(), k) for k in ordinals]
