@@ -68,7 +68,7 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
-from facl_nav.agents.facl import observation_batch
+from facl_nav.agents.observations import observation_batch
 from facl_nav.envs.pioneer import (
     NUM_SONARS,
     RADIUS,

@@ -114,7 +114,7 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
-from facl_nav.agents.facl import observation_batch
+from facl_nav.agents.observations import observation_batch
 from facl_nav.envs import geometry
 from facl_nav.envs.pioneer import CONTROL_PERIOD, RADIUS, SONAR_MIN_RANGE, SONAR_MOUNTS
 from facl_nav.envs.scenarios import Scenario

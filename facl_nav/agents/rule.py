@@ -28,7 +28,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from facl_nav.agents.facl import observation_batch
+from facl_nav.agents.observations import observation_batch
 from facl_nav.envs.tasks import (
     GOAL_OBSERVATION_NAMES,
     MAX_TRANSLATION_MM_S,

@@ -42,7 +42,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from facl_nav.agents.facl import observation_batch
+from facl_nav.agents.observations import observation_batch
 from facl_nav.envs.pioneer import CONTROL_PERIOD, SONAR_GROUP_AXES_DEG
 from facl_nav.envs.tasks import (
     FRONT_GROUP_NAMES,

@@ -60,6 +60,7 @@ from facl_nav.agents.facl.params import STATEFUL_READOUTS, directed_table, prese
 from facl_nav.agents.facl.reference import LearnerArrays, _ref_value, ref_begin, ref_step
 from facl_nav.agents.fis import GridFIS, make_fis
 from facl_nav.agents.logger import configure, default_logger, writes_anything
+from facl_nav.agents.observations import observation_batch
 from facl_nav.registration import env_id_version
 
 #: The plain loop's new-episode test (:meth:`FACL.predict`): a jump of the goal's distance
@@ -90,21 +91,6 @@ class _PsiStream:
         psi = self.buffer[self.index]
         self.index += 1
         return psi
-
-
-def observation_batch(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
-    """``(batch (n, dim) float64, whether one observation (dim,) was given)``, for the
-    ``predict`` of every facl-nav policy; a wrong shape or a NaN is a ValueError."""
-    obs = np.asarray(observation, dtype=np.float64)
-    single = obs.ndim == 1
-    batch = obs.reshape(1, -1) if single else obs
-    if batch.ndim != 2 or batch.shape[1] != dim:
-        raise ValueError(
-            f"expected an observation of shape ({dim},) or (n, {dim}), got {obs.shape}"
-        )
-    if not np.all(np.isfinite(batch)):
-        raise ValueError("the observation has a NaN or infinite entry")
-    return batch, single
 
 
 #: The keywords :meth:`FACL.load` accepts (``device`` only for SB3's signature: FACL runs on
