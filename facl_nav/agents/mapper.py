@@ -45,7 +45,10 @@ orbits) cut both to 25 %, the robot driving into corners it then could not leave
 lookahead of 1.5 or 2 m, or a preferred clearance of 1.2 m, changed nothing beyond the
 noise of 40 floors (48-50 %; with the carrot's distance shown, 0.7 and 1.5 m gave 67.5 %
 of floors 200000-200039 each, as did obstacle evidence out to 4.5 m with free space out to
-5 m, and a price of 0.3 per cell on never-seen cells, 1.0 giving 65 %). The failures left
+5 m, and a price of 0.3 per cell on never-seen cells, 1.0 giving 65 %); obstacle evidence
+from the central 3 of the 7 rays only (a narrower arc, so that a door seals less from afar)
+gave 72.5 and 77.5 % of floors 200000-200039 and 200040-200079 against 67.5 and 77.5 %,
+with 5 % collisions against 2.5 % on the first 40: within the noise, not kept). The failures left
 are doors: the controller's own avoidance turns it away from a door's jambs, under v1's
 20 deg/s and a 1 m turning circle, and IndoorNavigation-v2's faster action did not help
 (rule 50 %, FACL 40 % of the 20).
