@@ -351,6 +351,7 @@ def test_the_kernels_read_named_parameter_slots() -> None:
     import re
 
     from facl_nav.agents import facl as module
+    from facl_nav.agents.facl import kernels as slots
 
     p = FACLParams(
         gamma=0.8, lam=0.7, lam_actor=0.6, rho=0.5, s_p=0.4, dbd_kappa=0.03, dbd_decrease=0.2,
@@ -363,12 +364,12 @@ def test_the_kernels_read_named_parameter_slots() -> None:
         "_P_BMIN": 0.001, "_P_BMAX": 0.05, "_P_FLOOR": 1e-9, "_P_ALR": 0.9, "_P_DBD": 1.0,
     }  # fmt: skip
     vector = p.kernel_vector()
-    assert len(vector) == module._P_SIZE == len(expected)
-    assert sorted(getattr(module, name) for name in expected) == list(range(len(expected)))
+    assert len(vector) == slots._P_SIZE == len(expected)
+    assert sorted(getattr(slots, name) for name in expected) == list(range(len(expected)))
     for name, value in expected.items():
-        assert vector[getattr(module, name)] == value, name
-    assert FACLParams(residual=False).kernel_vector()[module._P_GRHO] == 0.0
-    assert FACLParams(delta_bar_delta=False).kernel_vector()[module._P_DBD] == 0.0
+        assert vector[getattr(slots, name)] == value, name
+    assert FACLParams(residual=False).kernel_vector()[slots._P_GRHO] == 0.0
+    assert FACLParams(delta_bar_delta=False).kernel_vector()[slots._P_DBD] == 0.0
     # every module of the package (the kernels, the reference step, the parameters)
     for info in pkgutil.iter_modules(module.__path__):
         source = inspect.getsource(importlib.import_module(f"{module.__name__}.{info.name}"))

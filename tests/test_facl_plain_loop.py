@@ -66,19 +66,19 @@ def test_a_reset_episode_start_or_reset_state_starts_the_kept_state_afresh(model
     obs, _ = env.reset(seed=3)
     model.reset_state()
     first, kept = model.predict(obs, deterministic=True)
-    assert model._plain_state is kept
+    assert model._plain.state is kept
     # the next observation of the same episode continues the kept state
     obs2, *_ = env.step(first)
     model.predict(obs2, deterministic=True)
-    assert not model._looks_like_a_new_episode(obs2 + 0.0)
+    assert model._continues(model._plain.last, obs2 + 0.0)
     # a reset elsewhere (a new goal distance) is a new episode, and so is episode_start
     obs3, _ = gym.make(FUSED).reset(seed=11)
     assert abs(float(obs3[5]) - float(obs2[5])) > 0.35
-    assert model._looks_like_a_new_episode(obs3)
+    assert not model._continues(model._plain.last, obs3)
     model.predict(obs2, deterministic=True, episode_start=np.array([True]))
     model.reset_state()
-    assert model._plain_state is None and model._plain_last is None
+    assert model._plain.state is None and model._plain.last is None
     # batches and explicit states never touch the kept state
     model.predict(obs[None, :], deterministic=True)
     model.predict(obs, state=np.zeros((1, 3)), episode_start=np.array([False]), deterministic=True)
-    assert model._plain_state is None
+    assert model._plain.state is None

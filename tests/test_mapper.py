@@ -1,7 +1,5 @@
 """The sonar map and planner around a fused controller (facl_nav.agents.mapper)."""
 
-import math
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -32,7 +30,8 @@ def test_an_echo_marks_the_obstacle_and_clears_the_way_to_it():
     assert _value(grid, 1.6, 0.0) == 0.0  # behind the echo: unknown
     # the side sonars see nothing within range: free out to FREE_RANGE_M, no echo
     assert _value(grid, 0.069, 3.0) == pytest.approx(mapper.L_FREE)
-    assert not (grid.log_odds > 0).any() or _value(grid, 0.069, 4.5) == 0.0
+    assert _value(grid, 0.069, mapper.FREE_RANGE_M + 0.5) == 0.0  # beyond it: unknown
+    assert (grid.log_odds > 0).sum() < 20  # only the front arc is evidence of an obstacle
     # the arc is only a guess: a cell another sonar saw through is not marked
     ranges[3] = 3.0  # the left front sonar now sees through where the right one echoes
     grid2 = SonarMap((0.0, 0.0))
@@ -119,4 +118,35 @@ def test_the_mapped_rule_crosses_the_office_where_the_rule_alone_times_out():
     plain = [gym.make(INDOOR, scenario="office")]
     (alone,) = run_episodes(plain, batch_policy(ReactiveRule(plain[0])), [0], True)
     assert alone.outcome == "timeout"
-    assert math.isfinite(result.steps)
+
+
+def test_the_plain_loop_keeps_the_map_as_the_loop_that_passes_the_state():
+    """``action, _ = agent.predict(obs)`` with no state: the supervisor keeps the episode's
+    map itself, and a reset (the robot and the goal jump) starts a new one."""
+
+    def drive(agent, how):
+        env = wrap_env(gym.make(INDOOR, scenario="office"))
+        actions, state = [], None
+        for seed in (0, 1):
+            obs, _ = env.reset(seed=seed)
+            for step in range(150):
+                if how == "plain":
+                    action, _ = agent.predict(obs)
+                elif how == "state":
+                    action, state = agent.predict(obs, state, episode_start=[step == 0])
+                else:  # every call a batch of one and no state: a new map each step
+                    action = agent.predict(obs[None, :])[0][0]
+                actions.append(np.array(action))
+                obs, *_ = env.step(action)
+        return actions
+
+    agent = MappedRule(wrap_env(gym.make(INDOOR)))
+    with_state = drive(agent, "state")
+    agent.reset_state()  # the first call above had no state: it was kept, at the same start
+    plain = drive(agent, "plain")
+    assert all(np.array_equal(a, b) for a, b in zip(plain, with_state))
+    assert agent._plain.state[0][0].map.log_odds.any()  # the second episode's map
+    agent.reset_state()
+    assert agent._plain.state is None
+    forgetful = drive(agent, "forgetful")  # the map matters on this drive
+    assert not all(np.array_equal(a, b) for a, b in zip(forgetful, with_state))

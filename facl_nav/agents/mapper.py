@@ -71,7 +71,11 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
-from facl_nav.agents.observations import observation_batch
+from facl_nav.agents.observations import (
+    NEW_EPISODE_GOAL_JUMP_M,
+    PlainLoopMemory,
+    observation_batch,
+)
 from facl_nav.envs.pioneer import (
     NUM_SONARS,
     RADIUS,
@@ -345,6 +349,7 @@ class MapSupervisor:
         names = task.observation_names
         self.angle, self.distance = (names.index(n) for n in GOAL_OBSERVATION_NAMES)
         self.width = self.dim + len(POSE_OBSERVATION_NAMES) + NUM_SONARS
+        self._plain = PlainLoopMemory(self._continues)
 
     def _memories(self, state: Any, episode_start: Any, n: int) -> tuple[list, Any]:
         if state is None:
@@ -360,12 +365,30 @@ class MapSupervisor:
             memories = [None if s else m for m, s in zip(memories, starts)]
         return memories, state[1]
 
+    def _goal(self, row: np.ndarray) -> tuple[float, float]:
+        """The goal (m) in the odometry frame: the pose plus the goal's bearing and distance."""
+        x, y, heading = (float(v) for v in row[self.dim : self.dim + 3])
+        theta, rho = float(row[self.angle]), float(row[self.distance])
+        return x + rho * math.cos(heading + theta), y + rho * math.sin(heading + theta)
+
+    def _continues(self, last: np.ndarray, row: np.ndarray) -> bool:
+        """Is ``row`` the next observation after ``last`` in one episode (the plain loop)?
+        Not when the robot or the goal it places jumped by more than
+        :data:`~facl_nav.agents.observations.NEW_EPISODE_GOAL_JUMP_M`."""
+        pose = slice(self.dim, self.dim + 2)
+        moved = float(np.hypot(*(row[pose] - last[pose])))
+        (gx, gy), (hx, hy) = self._goal(last), self._goal(row)
+        return max(moved, math.hypot(hx - gx, hy - gy)) <= NEW_EPISODE_GOAL_JUMP_M
+
+    def reset_state(self) -> None:
+        """Forget the map the plain loop's :meth:`predict` keeps (see there)."""
+        self._plain.reset()
+
     def _supervise(self, row: np.ndarray, memory: _Memory | None) -> tuple[np.ndarray, _Memory]:
         pose = row[self.dim : self.dim + 3].astype(np.float64)
         ranges = row[self.dim + 3 :].astype(np.float64)
         xy = (float(pose[0]), float(pose[1]))
-        theta, rho = float(row[self.angle]), float(row[self.distance])
-        goal = (xy[0] + rho * math.cos(pose[2] + theta), xy[1] + rho * math.sin(pose[2] + theta))
+        goal = self._goal(row)
         if memory is None:
             memory = _Memory(xy)
         memory.map.update(pose, ranges)
@@ -389,8 +412,14 @@ class MapSupervisor:
     ) -> tuple[np.ndarray, Any]:
         """SB3's ``predict``: the controller's actions for the observations the supervisor
         lets it read. ``state`` is the pair (one map per row, the controller's own state);
-        pass it back with the next observations of the same episodes."""
+        pass it back with the next observations of the same episodes. The plain loop (one
+        unbatched observation, no state) is safe too: the supervisor then keeps the map
+        itself, afresh at ``episode_start=True``, after :meth:`reset_state`, or when the
+        robot or the goal jumps (:meth:`_continues`), as at a reset."""
         batch, single = observation_batch(observation, self.width)
+        plain = single and state is None
+        if plain:
+            state, episode_start = self._plain.recall(batch[0], episode_start)
         memories, inner = self._memories(state, episode_start, len(batch))
         pairs = [self._supervise(row, m) for row, m in zip(batch, memories)]
         seen = np.stack([p[0] for p in pairs])
@@ -398,7 +427,10 @@ class MapSupervisor:
             seen, state=inner, episode_start=episode_start, deterministic=deterministic
         )
         actions = np.asarray(actions)
-        return (actions[0] if single else actions), ([p[1] for p in pairs], inner)
+        state = ([p[1] for p in pairs], inner)
+        if plain:
+            self._plain.keep(batch[0], state)
+        return (actions[0] if single else actions), state
 
     def __repr__(self) -> str:
         return f"MapSupervisor({self.controller!r})"

@@ -1,8 +1,10 @@
-"""The observation checks every facl-nav policy's ``predict`` shares (numpy only, so that a
-hand-written agent loads without the FACL package and numba)."""
+"""What every facl-nav policy's ``predict`` shares (numpy only, so that a hand-written agent
+loads without the FACL package and numba): the observation check, and the state kept for
+SB3's plain loop."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -21,3 +23,45 @@ def observation_batch(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
     if not np.all(np.isfinite(batch)):
         raise ValueError("the observation has a NaN or infinite entry")
     return batch, single
+
+
+#: SB3's plain loop, ``action, _ = policy.predict(obs)``: a new episode is seen when the
+#: goal's distance (m) or bearing (rad) jumps from one observation to the next by more than
+#: ten times what the robot moves (0.035 m) or turns (0.035 rad at 20 deg/s, 0.1 rad at 60)
+#: in a 100 ms step ...
+NEW_EPISODE_GOAL_JUMP_M = 0.35
+NEW_EPISODE_BEARING_JUMP_RAD = 1.0
+#: ... or, without a goal, when the sonar groups change by more than this (m, summed).
+NEW_EPISODE_SONAR_JUMP_M = 3.0
+
+
+class PlainLoopMemory:
+    """The state a stateful policy keeps itself for SB3's plain loop: one unbatched
+    observation at a time and no state passed (``action, _ = policy.predict(obs)``).
+
+    ``continues(last, row)`` says whether observation ``row`` is the next of ``last`` in
+    the same episode. :meth:`recall` gives the ``(state, episode_start)`` to predict with:
+    the kept state and ``[False]`` when the row continues the last one, else ``(None,
+    episode_start)`` (a new episode: the policy starts afresh); :meth:`keep` stores what the
+    policy returned.
+    """
+
+    def __init__(self, continues: Callable[[np.ndarray, np.ndarray], bool]) -> None:
+        self.continues = continues
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the kept state: the next observation starts an episode."""
+        self.state: Any = None
+        self.last: np.ndarray | None = None
+
+    def recall(self, row: np.ndarray, episode_start: Any) -> tuple[Any, Any]:
+        starts = episode_start is not None and bool(np.any(episode_start))
+        if starts or self.last is None or self.last.shape != row.shape:
+            return None, episode_start
+        if not self.continues(self.last, row):
+            return None, episode_start
+        return self.state, np.array([False])
+
+    def keep(self, row: np.ndarray, state: Any) -> None:
+        self.state, self.last = state, row

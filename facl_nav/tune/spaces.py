@@ -8,7 +8,7 @@ names and ranges, written here again (rl-zoo3 is not a dependency). What differs
 * ``n_envs`` and the observation rescaling stay those of the project's table
   (:mod:`facl_nav.agents.baselines`), so that the budget accounting (a multiple of
   ``n_envs``) is the same in every trial;
-* PPO's ``batch_size`` is capped at ``n_steps * n_envs`` (the zoo leaves a TODO there);
+* PPO's ``batch_size`` is capped at ``n_steps * n_envs`` (the zoo leaves that cap open);
 * TD3's action noise is the project's ``noise_type`` / ``noise_std`` keys
   (:func:`facl_nav.agents.baselines.make_baseline` builds SB3's noise object);
 * SAC is tuned without gSDE, so the zoo's ``log_std_init`` is kept in ``policy_kwargs``

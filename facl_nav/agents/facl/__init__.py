@@ -22,28 +22,14 @@ exploration vectors ``psi`` from the agent's numpy Generator in the same blocks,
 sum over the firing rules slot by slot in the same order.
 
 Every name the former module ``facl_nav/agents/facl.py`` made public is imported from here
-as before (``from facl_nav.agents.facl import FACL, preset, nb_step, ...``), and so are the
-private ones that tests read (the ``_P_*`` slots, ``_ref_value``). Names with a leading
+as before (``from facl_nav.agents.facl import FACL, preset, nb_step, ...``), and so is the
+private one that tests read (``_ref_value``; the ``_P_*`` slots are read from
+:mod:`~facl_nav.agents.facl.kernels`, where the kernels define them). Names with a leading
 underscore are shared between the package's modules only.
 """
 
 from facl_nav.agents.facl.files import FORMAT_VERSION, READABLE_FORMATS, FACLFileError
-from facl_nav.agents.facl.kernels import (  # noqa: F401  (the _P_* slots: for the tests)
-    _P_1MAVG,
-    _P_ALR,
-    _P_AVG,
-    _P_BMAX,
-    _P_BMIN,
-    _P_DBD,
-    _P_DEC,
-    _P_FLOOR,
-    _P_GAMMA,
-    _P_GL,
-    _P_GLA,
-    _P_GRHO,
-    _P_KAPPA,
-    _P_SIZE,
-    _P_SP,
+from facl_nav.agents.facl.kernels import (
     nb_act,
     nb_begin,
     nb_consensus,

@@ -60,16 +60,15 @@ from facl_nav.agents.facl.params import STATEFUL_READOUTS, directed_table, prese
 from facl_nav.agents.facl.reference import LearnerArrays, _ref_value, ref_begin, ref_step
 from facl_nav.agents.fis import GridFIS, make_fis
 from facl_nav.agents.logger import configure, default_logger, writes_anything
-from facl_nav.agents.observations import observation_batch
+from facl_nav.agents.observations import (
+    NEW_EPISODE_BEARING_JUMP_RAD,
+    NEW_EPISODE_GOAL_JUMP_M,
+    NEW_EPISODE_SONAR_JUMP_M,
+    PlainLoopMemory,
+    observation_batch,
+)
 from facl_nav.registration import env_id_version
 
-#: The plain loop's new-episode test (:meth:`FACL.predict`): a jump of the goal's distance
-#: (m) or bearing (rad) from one observation to the next, ten times what the robot moves
-#: (0.035 m) or turns (20 deg/s: 0.035 rad; 60 deg/s on v2: 0.1 rad) in a 100 ms period ...
-NEW_EPISODE_GOAL_JUMP_M = 0.35
-NEW_EPISODE_BEARING_JUMP_RAD = 1.0
-#: ... or, without a goal, of the sonar groups (m, summed over the groups).
-NEW_EPISODE_SONAR_JUMP_M = 3.0
 #: Exploration vectors drawn per refill of the psi stream (about this many numbers).
 PSI_BLOCK_NUMBERS = 1 << 16
 
@@ -206,7 +205,7 @@ class FACL:
         self._trans_max = None if self.translations is None else max(self.translations)
         self._commitment = Commitment.of(self.observation_names, self.rotations)
         self._supervisor: Any = None  # the "bug2" readout's, made at its first use
-        self.reset_state()  # the plain loop's state (predict)
+        self._plain = PlainLoopMemory(self._continues)  # the plain loop's state (predict)
         self.seed = seed
         self.fast = bool(fast)
         self.rng = np.random.default_rng(seed)
@@ -599,14 +598,12 @@ class FACL:
         plain = state is None and deterministic and self._stateful_readout()
         if plain and np.ndim(observation) == 1:  # the plain loop: the model keeps the state
             row = np.asarray(observation, dtype=np.float64)
-            starts = episode_start is not None and bool(np.any(episode_start))
-            if not (starts or self._looks_like_a_new_episode(row)):
-                state, episode_start = self._plain_state, np.array([False])
-            action, self._plain_state = self._predict_greedy_or_not(
+            state, episode_start = self._plain.recall(row, episode_start)
+            action, state = self._predict_greedy_or_not(
                 observation, state, episode_start, deterministic
             )
-            self._plain_last = row
-            return action, self._plain_state
+            self._plain.keep(row, state)
+            return action, state
         return self._predict_greedy_or_not(observation, state, episode_start, deterministic)
 
     def _predict_greedy_or_not(
@@ -623,24 +620,21 @@ class FACL:
         """Does the greedy readout keep a state from step to step?"""
         return self._commitment is not None and self.params.greedy_readout in STATEFUL_READOUTS
 
-    def _looks_like_a_new_episode(self, row: np.ndarray) -> bool:
-        """Is ``row`` (one observation) not the next of the plain loop's last one? The
-        goal's distance or bearing, or else the sonar groups, jumped farther than the
-        robot moves in a control period (:data:`NEW_EPISODE_GOAL_JUMP_M`,
+    def _continues(self, last: np.ndarray, row: np.ndarray) -> bool:
+        """Is ``row`` the next observation after ``last`` in one episode? Not when the
+        goal's distance or bearing, or else the sonar groups, jumped farther than the robot
+        moves in a control period (:data:`NEW_EPISODE_GOAL_JUMP_M`,
         :data:`NEW_EPISODE_BEARING_JUMP_RAD`, :data:`NEW_EPISODE_SONAR_JUMP_M`)."""
-        last = self._plain_last
-        if last is None or last.shape != row.shape:
-            return True
         commit = self._commitment
         if commit.goal_angle is not None and commit.goal_distance is not None:
             jump = abs(row[commit.goal_distance] - last[commit.goal_distance])
             turn = abs(math.remainder(row[commit.goal_angle] - last[commit.goal_angle], math.tau))
-            return jump > NEW_EPISODE_GOAL_JUMP_M or turn > NEW_EPISODE_BEARING_JUMP_RAD
-        return float(np.abs(row - last).sum()) > NEW_EPISODE_SONAR_JUMP_M
+            return jump <= NEW_EPISODE_GOAL_JUMP_M and turn <= NEW_EPISODE_BEARING_JUMP_RAD
+        return float(np.abs(row - last).sum()) <= NEW_EPISODE_SONAR_JUMP_M
 
     def reset_state(self) -> None:
         """Forget the state the plain loop's :meth:`predict` keeps (see there)."""
-        self._plain_state, self._plain_last = None, None
+        self._plain.reset()
 
     def _bug_supervisor(self) -> Any:
         """The ``"bug2"`` readout: Bug2's memory (:mod:`facl_nav.agents.supervisor`)

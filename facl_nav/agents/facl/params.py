@@ -10,23 +10,7 @@ from typing import Any
 import numpy as np
 
 from facl_nav.agents.commitment import COMMIT_FRONT_M
-from facl_nav.agents.facl.kernels import (
-    _P_1MAVG,
-    _P_ALR,
-    _P_AVG,
-    _P_BMAX,
-    _P_BMIN,
-    _P_DBD,
-    _P_DEC,
-    _P_FLOOR,
-    _P_GAMMA,
-    _P_GL,
-    _P_GLA,
-    _P_GRHO,
-    _P_KAPPA,
-    _P_SIZE,
-    _P_SP,
-)
+from facl_nav.agents.facl import kernels as slots
 
 #: Number of elections after which the directed-exploration term (24) is taken as 0.
 DIRECTED_HORIZON = 64
@@ -124,21 +108,21 @@ class FACLParams:
     def kernel_vector(self) -> np.ndarray:
         """The parameters as the float64 vector ``P`` the step functions read, one slot per
         ``_P_*`` constant (products such as ``gamma * lambda`` are computed once here)."""
-        P = np.empty(_P_SIZE, dtype=np.float64)
-        P[_P_GAMMA] = self.gamma
-        P[_P_GL] = self.gamma * self.lam
-        P[_P_GLA] = self.gamma * self.lam_actor
-        P[_P_GRHO] = self.gamma * self.rho if self.residual else 0.0
-        P[_P_SP] = self.s_p
-        P[_P_KAPPA] = self.dbd_kappa
-        P[_P_DEC] = 1.0 - self.dbd_decrease
-        P[_P_AVG] = self.dbd_average
-        P[_P_1MAVG] = 1.0 - self.dbd_average
-        P[_P_BMIN] = self.beta_min
-        P[_P_BMAX] = self.beta_max
-        P[_P_FLOOR] = self.trace_floor
-        P[_P_ALR] = self.actor_lr
-        P[_P_DBD] = 1.0 if self.delta_bar_delta else 0.0
+        P = np.empty(slots._P_SIZE, dtype=np.float64)
+        P[slots._P_GAMMA] = self.gamma
+        P[slots._P_GL] = self.gamma * self.lam
+        P[slots._P_GLA] = self.gamma * self.lam_actor
+        P[slots._P_GRHO] = self.gamma * self.rho if self.residual else 0.0
+        P[slots._P_SP] = self.s_p
+        P[slots._P_KAPPA] = self.dbd_kappa
+        P[slots._P_DEC] = 1.0 - self.dbd_decrease
+        P[slots._P_AVG] = self.dbd_average
+        P[slots._P_1MAVG] = 1.0 - self.dbd_average
+        P[slots._P_BMIN] = self.beta_min
+        P[slots._P_BMAX] = self.beta_max
+        P[slots._P_FLOOR] = self.trace_floor
+        P[slots._P_ALR] = self.actor_lr
+        P[slots._P_DBD] = 1.0 if self.delta_bar_delta else 0.0
         return P
 
     def to_dict(self) -> dict[str, Any]:
