@@ -233,3 +233,37 @@ def test_bug2_follows_a_wall_through_a_door():
     for agent, reached in ((Bug2(envs[0]), True), (Bug2(envs[0], turn_in_deg=0.0), False)):
         (episode,) = run_episodes(envs[:1], batch_policy(agent), [0], True)
         assert (episode.outcome == "success") is reached, (agent, episode)
+
+
+def test_the_plain_loop_keeps_bug2_s_state_as_the_loop_that_passes_it():
+    """``action, _ = bug2.predict(obs)`` with no state: Bug2 keeps its m-line and mode
+    itself, and a reset (the robot and the goal jump) starts afresh."""
+
+    def drive(agent, how):
+        env = wrap_env(gym.make("facl_nav/FusedNavigation-v1", scenario="u_dead_end"))
+        actions, state = [], None
+        for seed in (0, 1):
+            obs, _ = env.reset(seed=seed)
+            for step in range(200):
+                if how == "plain":
+                    action, _ = agent.predict(obs)
+                elif how == "state":
+                    action, state = agent.predict(obs, state, episode_start=[step == 0])
+                else:  # every call a batch of one and no state
+                    action = agent.predict(obs[None, :])[0][0]
+                actions.append(np.array(action))
+                obs, _, terminated, truncated, _ = env.step(action)
+                if terminated or truncated:
+                    break
+        return actions
+
+    agent = Bug2(wrap_env(gym.make("facl_nav/FusedNavigation-v1")))
+    with_state = drive(agent, "state")
+    agent.reset_state()  # the first call above had no state: it was kept, at the same start
+    plain = drive(agent, "plain")
+    assert len(plain) == len(with_state)
+    assert all(np.array_equal(a, b) for a, b in zip(plain, with_state))
+    forgetful = drive(agent, "forgetful")
+    assert len(forgetful) != len(with_state) or not all(
+        np.array_equal(a, b) for a, b in zip(forgetful, with_state)
+    )

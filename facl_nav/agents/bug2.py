@@ -106,7 +106,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from facl_nav.agents.observations import observation_batch
+from facl_nav.agents.observations import (
+    PlainLoopMemory,
+    observation_batch,
+    pose_and_goal_continue,
+)
 from facl_nav.envs.pioneer import CONTROL_PERIOD, SONAR_GROUP_COVER_DEG
 from facl_nav.envs.tasks import (
     GOAL_OBSERVATION_NAMES,
@@ -311,6 +315,7 @@ class Bug2:
         names = task.observation_names
         self._groups = tuple(names.index(n) for n in SONAR_GROUP_NAMES)
         self._theta, self._rho = (names.index(n) for n in GOAL_OBSERVATION_NAMES)
+        self._plain = PlainLoopMemory(pose_and_goal_continue(len(names), self._theta, self._rho))
         self.observation_size = len(names) + len(POSE_OBSERVATION_NAMES)
         self.top = float(max(task.rotations_deg_s))
 
@@ -532,6 +537,10 @@ class Bug2:
 
         ``state`` None starts every row afresh; a row whose ``episode_start`` is True starts
         afresh (its m-line is drawn from this observation). The state given is not changed.
+        The plain loop (one unbatched observation, no state) is safe: Bug2 then keeps the
+        episode's state itself, afresh at ``episode_start=True``, after :meth:`reset_state`
+        or when the robot or the goal jumps, as at a reset
+        (:func:`~facl_nav.agents.observations.pose_and_goal_continue`).
         ``deterministic`` is accepted for SB3's signature: the policy is deterministic.
         """
         shape = np.shape(observation)
@@ -544,11 +553,20 @@ class Bug2:
                 "wrap the env with facl_nav.agents.bug2.wrap_env"
             )
         batch, single = observation_batch(observation, self.observation_size)
+        plain = single and state is None
+        if plain:  # the plain loop: Bug2 keeps its episode's state itself
+            state, episode_start = self._plain.recall(batch[0], episode_start)
         st = self._state(state, episode_start, len(batch))
         actions = np.stack(
             [self.task.command_to_action(self.step_row(row, s), 0.0) for row, s in zip(batch, st)]
         )
+        if plain:
+            self._plain.keep(batch[0], st)
         return (actions[0] if single else actions), st
+
+    def reset_state(self) -> None:
+        """Forget the state the plain loop's :meth:`predict` keeps."""
+        self._plain.reset()
 
     def __repr__(self) -> str:
         return f"Bug2(turn={self.turn!r}, wall {self.wall_m} m, front {self.front_hit_m} m)"

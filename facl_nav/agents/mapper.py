@@ -72,9 +72,10 @@ from numba import njit
 from scipy import ndimage
 
 from facl_nav.agents.observations import (
-    NEW_EPISODE_GOAL_JUMP_M,
     PlainLoopMemory,
+    goal_in_odometry,
     observation_batch,
+    pose_and_goal_continue,
 )
 from facl_nav.envs.pioneer import (
     NUM_SONARS,
@@ -349,7 +350,7 @@ class MapSupervisor:
         names = task.observation_names
         self.angle, self.distance = (names.index(n) for n in GOAL_OBSERVATION_NAMES)
         self.width = self.dim + len(POSE_OBSERVATION_NAMES) + NUM_SONARS
-        self._plain = PlainLoopMemory(self._continues)
+        self._plain = PlainLoopMemory(pose_and_goal_continue(self.dim, self.angle, self.distance))
 
     def _memories(self, state: Any, episode_start: Any, n: int) -> tuple[list, Any]:
         if state is None:
@@ -365,21 +366,6 @@ class MapSupervisor:
             memories = [None if s else m for m, s in zip(memories, starts)]
         return memories, state[1]
 
-    def _goal(self, row: np.ndarray) -> tuple[float, float]:
-        """The goal (m) in the odometry frame: the pose plus the goal's bearing and distance."""
-        x, y, heading = (float(v) for v in row[self.dim : self.dim + 3])
-        theta, rho = float(row[self.angle]), float(row[self.distance])
-        return x + rho * math.cos(heading + theta), y + rho * math.sin(heading + theta)
-
-    def _continues(self, last: np.ndarray, row: np.ndarray) -> bool:
-        """Is ``row`` the next observation after ``last`` in one episode (the plain loop)?
-        Not when the robot or the goal it places jumped by more than
-        :data:`~facl_nav.agents.observations.NEW_EPISODE_GOAL_JUMP_M`."""
-        pose = slice(self.dim, self.dim + 2)
-        moved = float(np.hypot(*(row[pose] - last[pose])))
-        (gx, gy), (hx, hy) = self._goal(last), self._goal(row)
-        return max(moved, math.hypot(hx - gx, hy - gy)) <= NEW_EPISODE_GOAL_JUMP_M
-
     def reset_state(self) -> None:
         """Forget the map the plain loop's :meth:`predict` keeps (see there)."""
         self._plain.reset()
@@ -388,7 +374,7 @@ class MapSupervisor:
         pose = row[self.dim : self.dim + 3].astype(np.float64)
         ranges = row[self.dim + 3 :].astype(np.float64)
         xy = (float(pose[0]), float(pose[1]))
-        goal = self._goal(row)
+        goal = goal_in_odometry(row, self.dim, self.angle, self.distance)
         if memory is None:
             memory = _Memory(xy)
         memory.map.update(pose, ranges)
@@ -415,7 +401,8 @@ class MapSupervisor:
         pass it back with the next observations of the same episodes. The plain loop (one
         unbatched observation, no state) is safe too: the supervisor then keeps the map
         itself, afresh at ``episode_start=True``, after :meth:`reset_state`, or when the
-        robot or the goal jumps (:meth:`_continues`), as at a reset."""
+        robot or the goal jumps
+        (:func:`~facl_nav.agents.observations.pose_and_goal_continue`), as at a reset."""
         batch, single = observation_batch(observation, self.width)
         plain = single and state is None
         if plain:

@@ -4,6 +4,7 @@ SB3's plain loop."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -33,6 +34,33 @@ NEW_EPISODE_GOAL_JUMP_M = 0.35
 NEW_EPISODE_BEARING_JUMP_RAD = 1.0
 #: ... or, without a goal, when the sonar groups change by more than this (m, summed).
 NEW_EPISODE_SONAR_JUMP_M = 3.0
+
+
+def goal_in_odometry(
+    row: np.ndarray, pose_at: int, angle_at: int, distance_at: int
+) -> tuple[float, float]:
+    """The goal (m) in the odometry frame, from an observation that holds the pose
+    ``(x, y, theta)`` at ``pose_at`` and the goal's bearing and distance at ``angle_at``
+    and ``distance_at``."""
+    x, y, heading = (float(v) for v in row[pose_at : pose_at + 3])
+    theta, rho = float(row[angle_at]), float(row[distance_at])
+    return x + rho * math.cos(heading + theta), y + rho * math.sin(heading + theta)
+
+
+def pose_and_goal_continue(
+    pose_at: int, angle_at: int, distance_at: int
+) -> Callable[[np.ndarray, np.ndarray], bool]:
+    """The :class:`PlainLoopMemory` test of a policy that reads the pose: ``row`` continues
+    ``last`` unless the robot or the goal it places (:func:`goal_in_odometry`) jumped by
+    more than :data:`NEW_EPISODE_GOAL_JUMP_M`."""
+
+    def continues(last: np.ndarray, row: np.ndarray) -> bool:
+        moved = math.hypot(row[pose_at] - last[pose_at], row[pose_at + 1] - last[pose_at + 1])
+        gx, gy = goal_in_odometry(last, pose_at, angle_at, distance_at)
+        hx, hy = goal_in_odometry(row, pose_at, angle_at, distance_at)
+        return max(moved, math.hypot(hx - gx, hy - gy)) <= NEW_EPISODE_GOAL_JUMP_M
+
+    return continues
 
 
 class PlainLoopMemory:
